@@ -1,0 +1,379 @@
+"""The navigation task shared by every scene: a P3DX in an MJX scene reaching a goal.
+
+Outline of one control step (`NavEnv.step`):
+  action in [-1, 1]^2 -> (v, w) -> `substeps` physics steps (planar servos or wheel servos)
+  -> footprint collision test -> ONE lidar scan -> observation, reward, episode end.
+
+Everything an episode needs lives in `state.pipeline_state` (the `mjx.Data`): the goal is a
+mocap body, movable boxes are mocap bodies, the step count is `time / control_dt`, and the
+odometer, the previous command and the servo set-point sit in `userdata`. So Brax's own wrappers, which restore only
+`pipeline_state` and `obs` on reset, keep episodes consistent.
+
+Observation (raw, what `state.obs` holds unless `normalize_obs`):
+  [0 : n_bins]   lidar sector ranges (m), min over the beams of each sector, left to right
+                 is `angle` increasing: sector 0 is the robot's right (-fov/2)
+  [n_bins]       distance to goal (m)
+  [n_bins + 1]   heading error to goal (rad, goal bearing minus yaw, wrapped to [-pi, pi])
+  [n_bins + 2:]  previous command (v in m/s, w in rad/s)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Literal
+
+import jax
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from jax import numpy as jp
+from mujoco import mjx
+
+from irm_nav import geometry, robot, sensors
+from irm_nav.config import ConfigError, require
+
+ASSETS = Path(__file__).resolve().parents[2] / "assets"
+SCENES = ASSETS / "scenes"
+
+# Episode outcomes, as stored in state.info["outcome"].
+RUNNING, GOAL, COLLISION, TIMEOUT = 0, 1, 2, 3
+# userdata slots (see module docstring).
+_ODOMETER, _V_PREV, _W_PREV, _V_SET, _W_SET = range(5)
+_NUSERDATA = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class NavConfig:
+    """Environment configuration. Every field can be overridden by name in `envs.make`."""
+
+    scene: str = "static_maze"  # MJCF file stem under assets/scenes/, or a path to an .xml scene
+    dynamics: Literal["planar", "wheeled"] = "planar"  # planar: servoed base, no contacts; wheeled: free base on wheel contacts
+    control_dt: float = 0.1  # s per control step (the paper's 10 Hz)
+    substeps: int | None = None  # physics steps per control step; None: 5 (planar) or 10 (wheeled)
+    v_max: float = 1.0  # m/s; v = (a0 + 1) / 2 * v_max, never backwards
+    w_max: float = 1.0  # rad/s; w = a1 * w_max
+    accel_max: float = 2.5  # m/s^2: the servo set-point ramps toward the commanded v at this rate
+    alpha_max: float = 10.0  # rad/s^2: ... and toward the commanded w at this rate
+    lidar_beams: int = 180
+    lidar_fov_deg: float = 180.0
+    lidar_max_range: float = 10.0  # m; beams that hit nothing read this
+    lidar_noise_std: float = 0.0  # m, Gaussian noise on each beam that hits
+    lidar_impl: Literal["mjx"] = "mjx"  # ray caster: vmapped mjx.ray
+    n_bins: int = 20  # lidar sectors in the observation (min-pooled)
+    normalize_obs: bool = False  # scale the observation to about [-1, 1] for networks
+    max_steps: int = 300  # control steps before a timeout (a truncation, not a terminal)
+    goal_radius: float = 0.3  # m; the goal is reached below this distance
+    reward_mode: Literal["dense", "sparse"] = "dense"  # sparse: only goal / collision rewards
+    goal_reward: float = 100.0
+    collision_reward: float = -100.0
+    v_coef: float = 0.5  # dense reward: v_coef * v - w_coef * |w| - obstacle_coef * r3(min range)
+    w_coef: float = 0.5
+    obstacle_coef: float = 0.5
+    obstacle_dist: float = 1.0  # r3(x) = obstacle_dist - x for x < obstacle_dist, else 0
+    collision_margin: float = 0.0  # m; the footprint is grown by this before the collision test
+    start_clearance: float = 0.45  # m from the start to the nearest obstacle (> footprint circumradius 0.30)
+    goal_clearance: float = 0.45  # m from the goal to the nearest obstacle
+    goal_dist_min: float = 1.0  # m, start-goal distance range
+    goal_dist_max: float = 6.0
+    sample_candidates: int = 64  # candidates drawn per sample (the first valid one is kept)
+    box_clearance: float = 1.5  # m from start and goal to each movable box (scenes with boxes)
+
+    def resolved_substeps(self) -> int:
+        if self.substeps is not None:
+            return self.substeps
+        return 5 if self.dynamics == "planar" else 10
+
+    def check(self) -> None:
+        positive = ("control_dt", "v_max", "w_max", "accel_max", "alpha_max", "lidar_fov_deg", "lidar_max_range", "goal_radius", "goal_dist_max")
+        for name in positive:
+            require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("lidar_beams", "n_bins", "max_steps", "sample_candidates"):
+            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self.substeps is None or self.substeps >= 1, f"substeps must be >= 1 or None, got {self.substeps}")
+        require(self.lidar_fov_deg <= 360, f"lidar_fov_deg must be <= 360, got {self.lidar_fov_deg}")
+        for name in ("lidar_noise_std", "collision_margin", "start_clearance", "goal_clearance", "goal_dist_min", "box_clearance"):
+            require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
+        require(
+            self.goal_dist_min <= self.goal_dist_max,
+            f"goal_dist_min ({self.goal_dist_min}) must be <= goal_dist_max ({self.goal_dist_max})",
+        )
+        require(
+            self.goal_dist_max > self.goal_radius,
+            f"goal_dist_max ({self.goal_dist_max}) must exceed goal_radius ({self.goal_radius})",
+        )
+        if self.scene.endswith(".xml"):
+            require(Path(self.scene).is_file(), f"scene file {self.scene} does not exist")
+        else:
+            scenes = sorted(p.stem for p in SCENES.glob("*.xml"))
+            require(self.scene in scenes, f"scene {self.scene!r} not found in {SCENES}; available: {', '.join(scenes)}")
+
+    def scene_path(self) -> Path:
+        return Path(self.scene) if self.scene.endswith(".xml") else SCENES / f"{self.scene}.xml"
+
+
+def load_model(config: NavConfig) -> mujoco.MjModel:
+    """Compiles the scene for the chosen dynamics mode; errors name the file and MuJoCo's message."""
+    path = config.scene_path()
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+        if config.dynamics == "planar":
+            robot.make_planar(spec)
+        spec.nuserdata = _NUSERDATA
+        model = spec.compile()
+    except ValueError as error:
+        raise ConfigError(f"scene file {path} could not be loaded: {error}") from error
+    model.opt.timestep = config.control_dt / config.resolved_substeps()
+    return model
+
+
+class NavEnv(Env):
+    """A Brax environment (functional reset / step over explicit state) for P3DX navigation."""
+
+    def __init__(self, config: NavConfig):
+        config.check()
+        self.config = config
+        self.mj_model = load_model(config)
+        self.mjx_model = mjx.put_model(self.mj_model)
+        self.obstacles = geometry.find_obstacles(self.mj_model)
+        self.lidar = sensors.make_lidar(
+            config.lidar_beams, math.radians(config.lidar_fov_deg), config.n_bins, config.lidar_max_range, config.lidar_noise_std
+        )
+        m = self.mj_model
+        self._base = m.body("base").id
+        self._lidar_site = m.site("lidar").id
+        self._goal_mocap = int(m.body_mocapid[m.body("goal").id])
+        self._substeps = config.resolved_substeps()
+        bounds = m.numeric("arena_bounds").data
+        self.arena_lo, self.arena_hi = np.array(bounds[:2], np.float32), np.array(bounds[2:], np.float32)
+        data = mujoco.MjData(m)
+        mujoco.mj_forward(m, data)
+        static = ~self.obstacles.movable
+        self._static_obstacles = geometry.Obstacles(*(x[static] for x in self.obstacles))
+        self._static_frames = geometry.obstacle_frames(self._static_obstacles, data.geom_xpos, data.geom_xmat)
+        self._safe_starts = self._safe_points(config.start_clearance)
+        self._safe_goals = self._safe_points(config.goal_clearance)
+        self._data0 = mjx.make_data(m)
+
+    # -- Brax Env interface -------------------------------------------------------------
+
+    @property
+    def observation_size(self) -> int:
+        return self.config.n_bins + 4
+
+    @property
+    def action_size(self) -> int:
+        return 2
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    def reset(self, rng: jax.Array) -> State:
+        k_pose, k_yaw, k_movable, k_obs, k_next = jax.random.split(rng, 5)
+        start, goal = self.sample_start_goal(k_pose)
+        yaw = jax.random.uniform(k_yaw, (), minval=-jp.pi, maxval=jp.pi)
+        mocap_pos, mocap_quat = self.place_movable(k_movable, start, goal)
+        mocap_pos = mocap_pos.at[self._goal_mocap, :2].set(goal)
+        data = self._data0.replace(qpos=self._initial_qpos(start, yaw), mocap_pos=mocap_pos, mocap_quat=mocap_quat)
+        data = mjx.forward(self.mjx_model, data)
+        obs, parts = self._observe(data, k_obs)
+        zero = jp.zeros(())
+        info = {
+            "rng": k_next,
+            "outcome": jp.int32(RUNNING),
+            "truncation": zero,
+            "step_count": jp.int32(0),
+            "distance_to_goal": parts["distance"],
+            "path_length": zero,
+            "min_range": jp.min(parts["ranges"]),
+        }
+        return State(data, obs, zero, zero, self._metrics(zero, zero, zero, zero, {}), info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        cfg = self.config
+        v, w = robot.action_to_command(_as_float(jp.asarray(action)), cfg.v_max, cfg.w_max)
+        before = state.pipeline_state
+        data = self._physics(before, jp.stack([v, w]))
+        moved = jp.linalg.norm(data.xpos[self._base, :2] - before.xpos[self._base, :2])
+        userdata = data.userdata.at[_ODOMETER].add(moved).at[_V_PREV].set(v).at[_W_PREV].set(w)
+        data = data.replace(userdata=userdata)
+        rng, k_obs = jax.random.split(state.info["rng"])
+        obs, parts = self._observe(data, k_obs)
+
+        collision = self.in_collision(data)
+        goal = (parts["distance"] < cfg.goal_radius) & ~collision  # a crash is a crash, even at the goal
+        step_count = jp.round(data.time / cfg.control_dt).astype(jp.int32)
+        terminal = collision | goal
+        timeout = (step_count >= cfg.max_steps) & ~terminal
+        min_range = jp.min(parts["ranges"])
+
+        terms = {
+            "goal": jp.where(goal, cfg.goal_reward, 0.0),
+            "collision": jp.where(collision, cfg.collision_reward, 0.0),
+        }
+        if cfg.reward_mode == "dense":
+            moving = ~terminal  # on a goal or collision step only that reward counts, as in the lineage
+            terms["velocity"] = jp.where(moving, cfg.v_coef * v, 0.0)
+            terms["turning"] = jp.where(moving, -cfg.w_coef * jp.abs(w), 0.0)
+            terms["obstacle"] = jp.where(moving, -cfg.obstacle_coef * jp.maximum(cfg.obstacle_dist - min_range, 0.0), 0.0)
+        reward = sum(terms.values())
+
+        outcome = jp.where(goal, GOAL, jp.where(collision, COLLISION, jp.where(timeout, TIMEOUT, RUNNING)))
+        info = {
+            **state.info,
+            "rng": rng,
+            "outcome": outcome.astype(jp.int32),
+            "truncation": _as_float(timeout),
+            "step_count": step_count,
+            "distance_to_goal": parts["distance"],
+            "path_length": userdata[_ODOMETER],
+            "min_range": min_range,
+        }
+        metrics = self._metrics(_as_float(goal), _as_float(collision), _as_float(timeout), moved, terms)
+        done = _as_float(terminal | timeout)
+        return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
+
+    # -- pieces, public so that tests, tools and scene files can use them ----------------
+
+    def base_pose(self, data: mjx.Data) -> tuple[jp.ndarray, jp.ndarray]:
+        """(x, y) of the base and its yaw."""
+        rot = data.xmat[self._base]
+        return data.xpos[self._base, :2], jp.arctan2(rot[1, 0], rot[0, 0])
+
+    def in_collision(self, data: mjx.Data) -> jp.ndarray:
+        """The footprint touches an obstacle, anywhere around the robot."""
+        centers, rotations = geometry.obstacle_frames(self.obstacles, data.geom_xpos, data.geom_xmat)
+        pos, yaw = self.base_pose(data)
+        return geometry.footprint_collides(
+            pos, yaw, robot.FOOTPRINT_CENTER, robot.FOOTPRINT_HALF, self.obstacles, centers, rotations, self.config.collision_margin
+        )
+
+    def lidar_ranges(self, data: mjx.Data, rng: jax.Array) -> jp.ndarray:
+        """Per-beam ranges (lidar_beams,) in metres."""
+        return sensors.scan(self.lidar, self.mjx_model, data, self._lidar_site, rng)
+
+    def lidar_origin(self, data: mjx.Data) -> tuple[jp.ndarray, jp.ndarray]:
+        """World position of the lidar and its beam directions (lidar_beams, 3)."""
+        rotation = data.site_xmat[self._lidar_site].reshape(3, 3)
+        return data.site_xpos[self._lidar_site], jp.asarray(self.lidar.directions) @ rotation.T
+
+    def goal_position(self, data: mjx.Data) -> jp.ndarray:
+        return data.mocap_pos[self._goal_mocap, :2]
+
+    def static_clearance(self, points: jp.ndarray) -> jp.ndarray:
+        """Signed distance (m) from points (..., 2) to the nearest static obstacle."""
+        return geometry.point_clearance(points, self._static_obstacles, *self._static_frames)
+
+    def sample_start_goal(self, rng: jax.Array) -> tuple[jp.ndarray, jp.ndarray]:
+        """A start with `start_clearance` and a goal with `goal_clearance`, inside the arena,
+        goal_dist_min <= |goal - start| <= goal_dist_max. Draws `sample_candidates` of each and
+        keeps the first valid one; if none is valid (vanishingly rare) it falls back to a
+        precomputed safe grid point, which keeps the clearance but not the distance range."""
+        cfg = self.config
+        k_start, k_start_safe, k_radius, k_angle, k_goal_safe = jax.random.split(rng, 5)
+        n = cfg.sample_candidates
+        starts = jax.random.uniform(k_start, (n, 2), minval=self.arena_lo, maxval=self.arena_hi)
+        start = _first_valid(
+            starts, self.static_clearance(starts) >= cfg.start_clearance, _pick(k_start_safe, self._safe_starts)
+        )
+        radius = jax.random.uniform(k_radius, (n,), minval=cfg.goal_dist_min, maxval=cfg.goal_dist_max)
+        angle = jax.random.uniform(k_angle, (n,), minval=-jp.pi, maxval=jp.pi)
+        goals = start + radius[:, None] * jp.stack([jp.cos(angle), jp.sin(angle)], axis=-1)
+        inside = jp.all((goals >= self.arena_lo) & (goals <= self.arena_hi), axis=-1)
+        valid = inside & (self.static_clearance(goals) >= cfg.goal_clearance)
+        goal = _first_valid(goals, valid, _pick(k_goal_safe, self._safe_goals))
+        return start, goal
+
+    def place_movable(self, rng: jax.Array, start: jp.ndarray, goal: jp.ndarray) -> tuple[jp.ndarray, jp.ndarray]:
+        """Poses of the mocap bodies for a new episode (scenes with movable obstacles override this)."""
+        del rng, start, goal
+        return self._data0.mocap_pos, self._data0.mocap_quat
+
+    # -- internals ----------------------------------------------------------------------
+
+    def _initial_qpos(self, start: jp.ndarray, yaw: jp.ndarray) -> jp.ndarray:
+        if self.config.dynamics == "planar":
+            return jp.array([start[0], start[1], yaw])
+        quat = jp.array([jp.cos(0.5 * yaw), 0.0, 0.0, jp.sin(0.5 * yaw)])
+        return jp.concatenate([start, jp.zeros(1), quat, jp.zeros(self.mj_model.nq - 7)])
+
+    def _physics(self, data: mjx.Data, command: jp.ndarray) -> mjx.Data:
+        """`substeps` physics steps; the servo set-point ramps toward `command` (v, w)."""
+        cfg = self.config
+        planar = cfg.dynamics == "planar"
+        dt = self.mj_model.opt.timestep
+        max_step = jp.array([cfg.accel_max * dt, cfg.alpha_max * dt])
+        slots = jp.array([_V_SET, _W_SET])
+
+        def substep(data, _):
+            setpoint = robot.ramp(data.userdata[slots], command, max_step)
+            v, w = setpoint[0], setpoint[1]
+            if planar:
+                # aim the linear set-point along the heading at mid-step, led by the servo's
+                # time constant so the lagging velocity lines up with the heading: no side slip
+                heading = data.qpos[2] + w * (0.5 * dt + robot.SERVO_TIME_CONSTANT)
+                ctrl = jp.stack([v * jp.cos(heading), v * jp.sin(heading), w])
+            else:
+                ctrl = robot.wheel_speeds(v, w)
+            data = data.replace(ctrl=ctrl, userdata=data.userdata.at[slots].set(setpoint))
+            return mjx.step(self.mjx_model, data), None
+
+        data, _ = jax.lax.scan(substep, data, None, length=self._substeps)
+        # mjx.step leaves poses from before its last integration: refresh them for the lidar
+        return mjx.kinematics(self.mjx_model, data)
+
+    def _observe(self, data: mjx.Data, rng: jax.Array) -> tuple[jp.ndarray, dict]:
+        cfg = self.config
+        ranges = self.lidar_ranges(data, rng)
+        sectors = sensors.pool(self.lidar, ranges)
+        pos, yaw = self.base_pose(data)
+        to_goal = self.goal_position(data) - pos
+        distance = jp.linalg.norm(to_goal)
+        heading = _wrap(jp.arctan2(to_goal[1], to_goal[0]) - yaw)
+        command = data.userdata[jp.array([_V_PREV, _W_PREV])]
+        if cfg.normalize_obs:
+            diagonal = float(np.linalg.norm(self.arena_hi - self.arena_lo))
+            sectors = sectors / cfg.lidar_max_range
+            obs = jp.concatenate([sectors, jp.stack([distance / diagonal, heading / jp.pi]), command / jp.array([cfg.v_max, cfg.w_max])])
+        else:
+            obs = jp.concatenate([sectors, jp.stack([distance, heading]), command])
+        return obs, {"ranges": ranges, "distance": distance}
+
+    def _metrics(self, goal, collision, timeout, moved, terms) -> dict:
+        names = ("goal", "collision", "velocity", "turning", "obstacle")
+        zero = jp.zeros(())
+        return {
+            "goal": goal,
+            "collision": collision,
+            "timeout": timeout,
+            "path_length": moved,
+            **{f"reward/{n}": terms.get(n, zero) for n in names},
+        }
+
+    def _safe_points(self, clearance: float) -> jp.ndarray:
+        """Grid points (5 cm spacing) with at least `clearance` from every static obstacle."""
+        xs = np.arange(self.arena_lo[0], self.arena_hi[0], 0.05) + 0.025
+        ys = np.arange(self.arena_lo[1], self.arena_hi[1], 0.05) + 0.025
+        grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2).astype(np.float32)
+        ok = np.asarray(self.static_clearance(jp.asarray(grid))) >= clearance
+        if not ok.any():
+            raise ConfigError(f"scene {self.config.scene!r} has no free point with clearance {clearance} m")
+        return jp.asarray(grid[ok])
+
+
+def _first_valid(candidates: jp.ndarray, valid: jp.ndarray, fallback: jp.ndarray) -> jp.ndarray:
+    return jp.where(jp.any(valid), candidates[jp.argmax(valid)], fallback)
+
+
+def _pick(rng: jax.Array, points: jp.ndarray) -> jp.ndarray:
+    return points[jax.random.randint(rng, (), 0, points.shape[0])]
+
+
+def _as_float(x: jp.ndarray) -> jp.ndarray:
+    return x.astype(jp.zeros(()).dtype)  # float32, or float64 under JAX_ENABLE_X64
+
+
+def _wrap(angle: jp.ndarray) -> jp.ndarray:
+    return jp.arctan2(jp.sin(angle), jp.cos(angle))

@@ -1,0 +1,101 @@
+"""The lidar against plain MuJoCo's mj_ray on the CPU model, min-pooling, max range."""
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+from jax import numpy as jp
+
+from irm_nav import envs, sensors
+from tests.conftest import to_mujoco
+
+GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)
+
+
+def mj_ray_scan(env, d: mujoco.MjData, max_range: float) -> np.ndarray:
+    """The oracle: MuJoCo's C ray caster from the lidar site, beam by beam."""
+    site = env.mj_model.site("lidar").id
+    origin = d.site_xpos[site].copy()
+    rotation = d.site_xmat[site].reshape(3, 3)
+    geomid = np.zeros(1, np.int32)
+    out = []
+    for direction in env.lidar.directions.astype(np.float64) @ rotation.T:
+        dist = mujoco.mj_ray(env.mj_model, d, origin, direction, GEOMGROUP, 1, -1, geomid)
+        out.append(max_range if dist < 0 or dist > max_range else dist)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", envs.names())
+def test_lidar_matches_mj_ray_in_every_scene(get_env, name):
+    c = get_env(name)
+    states = c.reset_batch(jax.random.split(jax.random.PRNGKey(7), 12))
+    ranges = jax.vmap(c.lidar, in_axes=(0, None))(states.pipeline_state, jax.random.PRNGKey(0))
+    hits = 0
+    for i in range(12):
+        data = jax.tree.map(lambda x: x[i], states.pipeline_state)
+        oracle = mj_ray_scan(c.env, to_mujoco(c.env, data), c.env.config.lidar_max_range)
+        np.testing.assert_allclose(np.asarray(ranges[i]), oracle, atol=1e-3)
+        hits += np.sum(oracle < c.env.config.lidar_max_range)
+    assert hits > 0.9 * 12 * c.env.config.lidar_beams  # walls all around: nearly every beam hits
+
+
+def test_lidar_sees_movable_boxes(get_env):
+    c = get_env("random_boxes")
+    state = c.reset(jax.random.PRNGKey(3))
+    data = state.pipeline_state
+    # put box0 straight ahead of the lidar, 1.0 m from it, and check the central beams read it
+    origin, directions = c.env.lidar_origin(data)
+    ahead = np.asarray(origin[:2] + 1.25 * directions[90, :2])
+    box0 = c.env.mj_model.body("box0").mocapid[0]
+    data = data.replace(mocap_pos=data.mocap_pos.at[box0, :2].set(jp.asarray(ahead)))
+    from mujoco import mjx
+
+    data = mjx.forward(c.env.mjx_model, data)
+    ranges = np.asarray(c.lidar(data, jax.random.PRNGKey(0)))
+    oracle = mj_ray_scan(c.env, to_mujoco(c.env, data), c.env.config.lidar_max_range)
+    np.testing.assert_allclose(ranges, oracle, atol=1e-3)
+    assert ranges[89:91].max() <= 1.25 - 0.25 + 1e-3  # the box's near face, 0.25 m before its centre
+
+
+def test_max_range_and_misses(get_env):
+    c = get_env("static_maze")
+    state = c.reset(jax.random.PRNGKey(11))
+    short = sensors.make_lidar(180, np.pi, 20, max_range=1.5, noise_std=0.0)
+    ranges = np.asarray(sensors.scan(short, c.env.mjx_model, state.pipeline_state, c.env._lidar_site, jax.random.PRNGKey(0)))
+    oracle = mj_ray_scan(c.env, to_mujoco(c.env, state.pipeline_state), 1.5)
+    np.testing.assert_allclose(ranges, oracle, atol=1e-3)
+    assert ranges.max() == pytest.approx(1.5) and (ranges == 1.5).any()
+    # a ray that meets nothing (straight up) reads inf from the caster
+    up = jp.array([[0.0, 0.0, 1.0]])
+    assert np.isinf(np.asarray(sensors.cast(c.env.mjx_model, state.pipeline_state, jp.array([0.0, 0.0, 0.3]), up))).all()
+
+
+def test_noise_is_gaussian_on_hits_and_clipped(get_env):
+    c = get_env("empty")
+    state = c.reset(jax.random.PRNGKey(1))
+    clean = sensors.make_lidar(180, np.pi, 20, 10.0, 0.0)
+    noisy = sensors.make_lidar(180, np.pi, 20, 10.0, 0.05)
+    args = (c.env.mjx_model, state.pipeline_state, c.env._lidar_site)
+    base = np.asarray(sensors.scan(clean, *args, jax.random.PRNGKey(0)))
+    draws = np.stack([np.asarray(sensors.scan(noisy, *args, jax.random.PRNGKey(k))) for k in range(20)])
+    error = draws - base
+    assert abs(error.mean()) < 0.005 and error.std() == pytest.approx(0.05, rel=0.1)
+    assert draws.min() >= 0.0 and draws.max() <= 10.0
+
+
+def test_min_pooling():
+    spec = sensors.make_lidar(180, np.pi, 20, 10.0, 0.0)
+    assert spec.bins.sum(axis=1).tolist() == [9] * 20  # equal sectors
+    ranges = np.random.default_rng(0).uniform(0.2, 9.0, 180).astype(np.float32)
+    pooled = np.asarray(sensors.pool(spec, jp.asarray(ranges)))
+    np.testing.assert_array_equal(pooled, ranges.reshape(20, 9).min(axis=1))
+    # fewer beams than sectors: sectors without a beam read max range
+    sparse = sensors.make_lidar(5, np.pi, 20, 10.0, 0.0)
+    pooled = np.asarray(sensors.pool(sparse, jp.full(5, 3.0)))
+    assert (pooled == 3.0).sum() == 5 and (pooled == 10.0).sum() == 15
+
+
+def test_beam_layout_is_symmetric_and_front_facing():
+    angles = sensors.beam_angles(180, np.pi)
+    np.testing.assert_allclose(angles, -angles[::-1], atol=1e-12)
+    assert angles.min() > -np.pi / 2 and angles.max() < np.pi / 2
