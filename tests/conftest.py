@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import tempfile
 from typing import NamedTuple
 
 import jax
@@ -13,6 +14,10 @@ from jax import numpy as jp
 from mujoco import mjx
 
 from irm_nav import envs
+
+# Identical programs built by different tests (each training run rebuilds its step) compile once.
+jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp(prefix="irm_nav_jax_cache_"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 class Compiled(NamedTuple):

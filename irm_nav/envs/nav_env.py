@@ -209,10 +209,7 @@ class NavEnv(Env):
         timeout = (step_count >= cfg.max_steps) & ~terminal
         min_range = jp.min(parts["ranges"])
 
-        terms = {
-            "goal": jp.where(goal, cfg.goal_reward, 0.0),
-            "collision": jp.where(collision, cfg.collision_reward, 0.0),
-        }
+        terms = {"goal": _as_float(goal) * cfg.goal_reward, "collision": _as_float(collision) * cfg.collision_reward}
         if cfg.reward_mode == "dense":
             moving = ~terminal  # on a goal or collision step only that reward counts, as in the lineage
             terms["velocity"] = jp.where(moving, cfg.v_coef * v, 0.0)

@@ -1,0 +1,29 @@
+"""Agents by name: `make_agent(name, config, env)`.
+
+Every agent has `init(key, hyper) -> state`, `iteration(state) -> (state, metrics)` (one
+vectorised environment step, or `a3c_n_steps` of them, plus its gradient updates) and
+`policy(state) -> (obs -> action)`, the deterministic policy used for evaluation.
+"""
+
+from __future__ import annotations
+
+from irm_nav.agents import a3c, ddpg, icm_td3, irm_td3
+from irm_nav.agents.off_policy import OffPolicyAgent, OffPolicySpec
+from irm_nav.agents.td3 import LearnerSpec
+
+ALGORITHMS = {
+    "ddpg": ddpg.SPEC,
+    "td3": OffPolicySpec(LearnerSpec()),
+    "icm_td3": icm_td3.SPEC,
+    "irm_td3": irm_td3.SPEC,
+    "a3c": a3c.A3CSpec(),
+}
+
+
+def make_agent(name: str, config, env):
+    spec = ALGORITHMS[name]
+    if isinstance(spec, a3c.A3CSpec):
+        return a3c.A3CAgent(spec, config, env)
+    if spec.learner.heads == 2:  # the TD3 family takes its delay from the config; DDPG has none
+        spec = spec._replace(learner=spec.learner._replace(policy_delay=config.policy_delay))
+    return OffPolicyAgent(spec, config, env)

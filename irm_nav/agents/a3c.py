@@ -1,0 +1,115 @@
+"""A3C in its synchronous form (A2C): an advantage actor-critic with n-step returns over
+the vmapped environments. A3C's asynchronous threads were a way to get many environments
+on CPUs; with N environments stepped together the update is the same, without staleness.
+
+One iteration: `a3c_n_steps` steps of all N environments with the Gaussian policy
+(tanh-squashed), n-step returns bootstrapped from V (also at timeouts), one Adam step on
+policy-gradient + value + entropy losses.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import optax
+from flax import struct
+from jax import numpy as jp
+
+from irm_nav.agents import losses
+from irm_nav.agents.common import Hyper, episode_metrics
+from irm_nav.agents.networks import GaussianPolicy, Value
+from irm_nav.agents.td3 import adam
+from irm_nav.envs.wrappers import AutoReset
+
+
+class A3CSpec(NamedTuple):
+    max_grad_norm: float = 0.5
+
+
+@struct.dataclass
+class A3CState:
+    env_state: object
+    params: dict  # {"policy": ..., "value": ...}
+    opt: optax.OptState
+    hyper: Hyper
+    rng: jax.Array
+    env_steps: jp.ndarray
+    episode_return: jp.ndarray
+    episode_intrinsic: jp.ndarray  # stays zero: A3C uses external reward only
+
+
+class A3CAgent:
+    def __init__(self, spec: A3CSpec, config, env):
+        self.spec, self.config = spec, config
+        self.env = AutoReset(env)
+        self.num_envs = config.num_envs
+        self.policy_net = GaussianPolicy(tuple(config.hidden), env.action_size)
+        self.value_net = Value(tuple(config.hidden))
+        self.obs_size = env.observation_size
+
+    def _optimizer(self, lr):
+        return optax.chain(optax.clip_by_global_norm(self.spec.max_grad_norm), adam(lr))
+
+    def init(self, key: jax.Array, hyper: Hyper) -> A3CState:
+        k_env, k_policy, k_value, k_next = jax.random.split(key, 4)
+        obs = jp.zeros((1, self.obs_size))
+        params = {"policy": self.policy_net.init(k_policy, obs), "value": self.value_net.init(k_value, obs)}
+        zeros = jp.zeros(self.num_envs)
+        return A3CState(
+            env_state=jax.vmap(self.env.reset)(jax.random.split(k_env, self.num_envs)),
+            params=params,
+            opt=self._optimizer(hyper.a3c_lr).init(params),
+            hyper=hyper,
+            rng=k_next,
+            env_steps=jp.zeros((), jp.int32),
+            episode_return=zeros,
+            episode_intrinsic=zeros,
+        )
+
+    def policy(self, state: A3CState):
+        """The deterministic policy tanh(mean), for evaluation: obs -> action."""
+        params = state.params["policy"]
+        return lambda obs: jp.tanh(self.policy_net.apply(params, obs)[0])
+
+    def iteration(self, state: A3CState) -> tuple[A3CState, dict]:
+        cfg, h = self.config, state.hyper
+        rng, k_rollout = jax.random.split(state.rng)
+
+        def env_step(carry, key):
+            env_state, episode_return, episode_intrinsic = carry
+            mean, log_std = self.policy_net.apply(state.params["policy"], env_state.obs)
+            u = mean + jp.exp(log_std) * jax.random.normal(key, mean.shape)
+            next_state = jax.vmap(self.env.step)(env_state, jp.tanh(u))
+            zeros = jp.zeros(self.num_envs)
+            episode_return, episode_intrinsic, metrics = episode_metrics(next_state, next_state.reward, zeros, episode_return, episode_intrinsic)
+            truncation = next_state.info["truncation"]
+            record = (env_state.obs, u, next_state.reward, next_state.done * (1.0 - truncation), truncation, next_state.info["last_obs"])
+            return (next_state, episode_return, episode_intrinsic), (record, metrics)
+
+        keys = jax.random.split(k_rollout, cfg.a3c_n_steps)
+        (env_state, episode_return, episode_intrinsic), (rollout, step_metrics) = jax.lax.scan(
+            env_step, (state.env_state, state.episode_return, state.episode_intrinsic), keys
+        )
+        obs, u, reward, terminal, truncation, last_obs = rollout
+        value = lambda o: self.value_net.apply(state.params["value"], o)
+        returns = losses.n_step_returns(reward, terminal, truncation, value(last_obs), value(env_state.obs), h.discount)
+        flat = lambda x: x.reshape(-1, *x.shape[2:])
+        (loss, parts), grads = jax.value_and_grad(losses.a2c_loss, has_aux=True)(
+            state.params, self.policy_net.apply, self.value_net.apply, flat(obs), flat(u), flat(returns), h.value_coef, h.entropy_coef
+        )
+        updates, opt = self._optimizer(h.a3c_lr).update(grads, state.opt, state.params)
+        params = optax.apply_updates(state.params, updates)
+        metrics = {k: jp.sum(v) for k, v in step_metrics.items()}
+        metrics.update({f"update/{k}": v for k, v in parts.items()})
+        metrics.update({"update/loss/a3c": loss, "count/updates": jp.ones(()), "count/update_iterations": jp.ones(())})
+        new_state = state.replace(
+            env_state=env_state,
+            params=params,
+            opt=opt,
+            rng=rng,
+            env_steps=state.env_steps + cfg.a3c_n_steps * self.num_envs,
+            episode_return=episode_return,
+            episode_intrinsic=episode_intrinsic,
+        )
+        return new_state, metrics

@@ -1,0 +1,114 @@
+"""Loss functions and TD targets, written once and shared by the agents.
+
+Each takes params first so that `jax.grad` / `jax.value_and_grad` apply directly.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+from jax import numpy as jp
+
+Apply = Callable  # a flax `module.apply`
+
+
+def td3_target(
+    actor_apply: Apply,
+    critic_apply: Apply,
+    target_actor,
+    target_critic,
+    next_obs: jp.ndarray,
+    reward: jp.ndarray,
+    terminal: jp.ndarray,
+    discount: jp.ndarray,
+    policy_noise: jp.ndarray,
+    noise_clip: jp.ndarray,
+    key: jax.Array,
+) -> jp.ndarray:
+    """Clipped double-Q target with target-policy smoothing:
+    y = r + discount * (1 - terminal) * min_i Q'_i(s', clip(pi'(s') + clip(eps, -c, c), -1, 1)).
+
+    `terminal` is 1 only for true episode ends (goal, collision): timeouts bootstrap.
+    `discount` may be per sample (discount**n for n-step transitions). With one critic head
+    and zero noise this is DDPG's target."""
+    next_action = actor_apply(target_actor, next_obs)
+    eps = jp.clip(policy_noise * jax.random.normal(key, next_action.shape), -noise_clip, noise_clip)
+    next_action = jp.clip(next_action + eps, -1.0, 1.0)
+    q_next = jp.min(critic_apply(target_critic, next_obs, next_action), axis=0)
+    return reward + discount * (1.0 - terminal) * q_next
+
+
+def critic_loss(critic_params, critic_apply: Apply, obs, action, target) -> tuple[jp.ndarray, jp.ndarray]:
+    """Sum over critic heads of the mean squared TD error; also returns the Q values."""
+    q = critic_apply(critic_params, obs, action)  # (heads, B)
+    return jp.sum(jp.mean(jp.square(q - jax.lax.stop_gradient(target)), axis=-1)), q
+
+
+def actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Apply, obs) -> jp.ndarray:
+    """Deterministic policy gradient through the first critic head: -mean Q_1(s, pi(s))."""
+    return -jp.mean(critic_apply(critic_params, obs, actor_apply(actor_params, obs))[0])
+
+
+def polyak(target, online, tau):
+    """target <- tau * online + (1 - tau) * target, leaf by leaf."""
+    return jax.tree.map(lambda t, o: tau * o + (1.0 - tau) * t, target, online)
+
+
+def icm_loss(params, icm_apply: Apply, obs, action, next_obs, beta) -> tuple[jp.ndarray, dict]:
+    """ICM: (1 - beta) * inverse MSE (continuous actions are regressed) + beta * forward MSE.
+
+    The forward model's target phi(s') is held fixed (stop-gradient) so the forward loss
+    cannot be lowered by shrinking the features; the encoder learns from the inverse loss."""
+    phi_next, phi_next_pred, action_pred = icm_apply(params, obs, action, next_obs)
+    forward = 0.5 * jp.sum(jp.square(phi_next_pred - jax.lax.stop_gradient(phi_next)), axis=-1)
+    inverse = jp.mean(jp.square(action_pred - action), axis=-1)
+    loss = (1.0 - beta) * jp.mean(inverse) + beta * jp.mean(forward)
+    return loss, {"icm/inverse": jp.mean(inverse), "icm/forward": jp.mean(forward)}
+
+
+def rem_error(params, target_params, rem_apply: Apply, norm_obs) -> jp.ndarray:
+    """REM (RND-like): per-sample mean squared disagreement of predictor and fixed random target."""
+    predicted = rem_apply(params, norm_obs)
+    target = jax.lax.stop_gradient(rem_apply(target_params, norm_obs))
+    return jp.mean(jp.square(predicted - target), axis=-1)
+
+
+def rem_loss(params, target_params, rem_apply: Apply, norm_obs) -> jp.ndarray:
+    return jp.mean(rem_error(params, target_params, rem_apply, norm_obs))
+
+
+def gaussian_log_prob(mean, log_std, x) -> jp.ndarray:
+    """Log density of a diagonal Gaussian, summed over the last axis."""
+    z = (x - mean) * jp.exp(-log_std)
+    return jp.sum(-0.5 * jp.square(z) - log_std - 0.5 * jp.log(2.0 * jp.pi), axis=-1)
+
+
+def a2c_loss(params, policy_apply: Apply, value_apply: Apply, obs, pre_tanh_action, returns, value_coef, entropy_coef):
+    """Advantage actor-critic: -log pi(u) * A + value_coef * (R - V)^2 - entropy_coef * H.
+
+    `pre_tanh_action` is the Gaussian sample u with action tanh(u); the tanh's Jacobian does
+    not depend on the params, so log N(u) carries the whole policy gradient."""
+    mean, log_std = policy_apply(params["policy"], obs)
+    value = value_apply(params["value"], obs)
+    advantage = jax.lax.stop_gradient(returns - value)
+    log_prob = gaussian_log_prob(mean, log_std, pre_tanh_action)
+    entropy = jp.sum(log_std + 0.5 * jp.log(2.0 * jp.pi * jp.e), axis=-1)
+    policy = -jp.mean(log_prob * advantage)
+    value_loss = jp.mean(jp.square(returns - value))
+    loss = policy + value_coef * value_loss - entropy_coef * jp.mean(entropy)
+    return loss, {"a3c/policy_loss": policy, "a3c/value_loss": value_loss, "a3c/entropy": jp.mean(entropy), "a3c/value": jp.mean(value)}
+
+
+def n_step_returns(rewards, terminals, truncations, bootstrap_values, final_value, discount) -> jp.ndarray:
+    """Discounted returns over a (T, N) rollout, cut at terminals; at a timeout the return
+    bootstraps from the value of the observation the episode reached (`bootstrap_values`),
+    and after the last step from `final_value`."""
+
+    def back(carry, x):
+        reward, terminal, truncation, value_end = x
+        ret = reward + discount * (1.0 - terminal) * jp.where(truncation > 0, value_end, carry)
+        return ret, ret
+
+    _, returns = jax.lax.scan(back, final_value, (rewards, terminals, truncations, bootstrap_values), reverse=True)
+    return returns

@@ -1,0 +1,76 @@
+"""Flax networks: MLP torso, deterministic actor, Q critics (twin), Gaussian policy and value.
+
+All are plain `flax.linen` modules; params live in explicit pytrees owned by the agents.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import flax.linen as nn
+from jax import numpy as jp
+
+
+class MLP(nn.Module):
+    """Dense layers with ReLU between them (none after the last)."""
+
+    sizes: Sequence[int]
+
+    @nn.compact
+    def __call__(self, x):
+        for i, size in enumerate(self.sizes):
+            x = nn.Dense(size, name=f"dense_{i}")(x)
+            if i < len(self.sizes) - 1:
+                x = nn.relu(x)
+        return x
+
+
+class Actor(nn.Module):
+    """obs -> action in [-1, 1]^d (tanh output), as in the lineage's 24-800-600-2 actor."""
+
+    hidden: Sequence[int]
+    action_size: int
+
+    @nn.compact
+    def __call__(self, obs):
+        return jp.tanh(MLP((*self.hidden, self.action_size))(obs))
+
+
+class Critic(nn.Module):
+    """(obs, action) -> one Q value per head; `heads` = 2 for TD3's twin critics.
+
+    The action enters at the input with the observation, so every layer's weights get a
+    gradient (the lineage's critic multiplied by `.weight.data`, so two of its layers never
+    learned)."""
+
+    hidden: Sequence[int]
+    heads: int = 2
+
+    @nn.compact
+    def __call__(self, obs, action):
+        x = jp.concatenate([obs, action], axis=-1)
+        q = [MLP((*self.hidden, 1), name=f"q{i}")(x)[..., 0] for i in range(self.heads)]
+        return jp.stack(q, axis=0)  # (heads, ...)
+
+
+class GaussianPolicy(nn.Module):
+    """obs -> (mean, log_std) of a diagonal Gaussian over pre-tanh actions (for A3C)."""
+
+    hidden: Sequence[int]
+    action_size: int
+
+    @nn.compact
+    def __call__(self, obs):
+        mean = MLP((*self.hidden, self.action_size))(obs)
+        log_std = self.param("log_std", nn.initializers.constant(-0.5), (self.action_size,))
+        return mean, jp.broadcast_to(log_std, mean.shape)
+
+
+class Value(nn.Module):
+    """obs -> V(obs)."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs):
+        return MLP((*self.hidden, 1))(obs)[..., 0]

@@ -1,0 +1,177 @@
+"""Off-policy training iteration shared by ddpg, td3, icm_td3 and irm_td3.
+
+One iteration, all inside jit:
+  act in all N environments (policy + decaying Gaussian noise; uniform before
+  `learning_starts`) -> step them (auto-reset) -> intrinsic rewards of the N transitions
+  -> fold the last `n_step` steps of each environment into one n-step transition and add
+  the N of them to the replay buffer -> `updates_per_step` gradient updates of TD3 (and of
+  ICM / REM, on single steps) on batches of `batch_size`, sampled at once and scanned.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+from flax import struct
+from jax import numpy as jp
+
+from irm_nav.agents.common import Hyper, episode_metrics, linear_schedule
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper, IntrinsicState
+from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec, LearnerState
+from irm_nav.envs.wrappers import AutoReset
+from irm_nav.replay import Transition, example_transition, make_buffer, n_step
+
+
+class OffPolicySpec(NamedTuple):
+    learner: LearnerSpec
+    use_icm: bool = False
+    use_rem: bool = False
+
+
+@struct.dataclass
+class OffPolicyState:
+    env_state: object  # brax State, batched over environments
+    learner: LearnerState
+    intrinsic: IntrinsicState | None
+    buffer: object  # flashbax buffer state
+    window: Transition  # the last n_step single-step transitions of each environment (n, N, ...)
+    window_done: jp.ndarray  # (n, N) episode ends in the window
+    hyper: Hyper
+    rng: jax.Array
+    env_steps: jp.ndarray  # int32, all environments together
+    episode_return: jp.ndarray  # (N,)
+    episode_intrinsic: jp.ndarray  # (N,)
+
+
+def learner_hyper(h: Hyper) -> LearnerHyper:
+    return LearnerHyper(h.actor_lr, h.critic_lr, h.tau, h.policy_noise, h.noise_clip, h.intrinsic_weight)
+
+
+def intrinsic_hyper(h: Hyper) -> IntrinsicHyper:
+    return IntrinsicHyper(h.intrinsic_lr, h.icm_beta, h.icm_eta, h.intrinsic_gamma)
+
+
+class OffPolicyAgent:
+    def __init__(self, spec: OffPolicySpec, config, env):
+        self.spec, self.config = spec, config
+        self.env = AutoReset(env)
+        self.num_envs = config.num_envs
+        obs_size, action_size = env.observation_size, env.action_size
+        self.learner = TD3(spec.learner, tuple(config.hidden), obs_size, action_size)
+        self.intrinsic = None
+        if spec.use_icm or spec.use_rem:
+            self.intrinsic = Intrinsic(
+                IntrinsicConfig(spec.use_icm, spec.use_rem, tuple(config.intrinsic_hidden), config.intrinsic_features),
+                obs_size,
+                action_size,
+            )
+        sample = config.updates_per_step * config.batch_size
+        self.buffer = make_buffer(config.buffer_size, sample, min_size=config.batch_size)
+        self._example = example_transition(obs_size, action_size)
+
+    def init(self, key: jax.Array, hyper: Hyper) -> OffPolicyState:
+        k_env, k_learner, k_intrinsic, k_next = jax.random.split(key, 4)
+        env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, self.num_envs))
+        intrinsic = None
+        if self.intrinsic is not None:
+            intrinsic = self.intrinsic.init(k_intrinsic, self.num_envs, intrinsic_hyper(hyper))
+            intrinsic = intrinsic.replace(obs_rms=intrinsic.obs_rms.update(env_state.obs))
+        zeros = jp.zeros(self.num_envs)
+        window = jax.tree.map(lambda x: jp.zeros((self.config.n_step, self.num_envs, *x.shape), x.dtype), self._example)
+        return OffPolicyState(
+            env_state=env_state,
+            learner=self.learner.init(k_learner, learner_hyper(hyper)),
+            intrinsic=intrinsic,
+            buffer=self.buffer.init(self._example),
+            window=window,
+            window_done=jp.zeros((self.config.n_step, self.num_envs)),
+            hyper=hyper,
+            rng=k_next,
+            env_steps=jp.zeros((), jp.int32),
+            episode_return=zeros,
+            episode_intrinsic=zeros,
+        )
+
+    def policy(self, state: OffPolicyState):
+        """The deterministic policy (no exploration noise), for evaluation: obs -> action."""
+        params = state.learner.actor
+        return lambda obs: self.learner.actor.apply(params, obs)
+
+    def iteration(self, state: OffPolicyState) -> tuple[OffPolicyState, dict]:
+        cfg, h = self.config, state.hyper
+        rng, k_noise, k_random, k_sample, k_update = jax.random.split(state.rng, 5)
+        obs = state.env_state.obs
+        sigma = linear_schedule(h.expl_noise_start, h.expl_noise_end, state.env_steps, cfg.expl_noise_decay_steps)
+        noisy = jp.clip(self.learner.act(state.learner, obs) + sigma * jax.random.normal(k_noise, (self.num_envs, 2)), -1.0, 1.0)
+        uniform = jax.random.uniform(k_random, (self.num_envs, 2), minval=-1.0, maxval=1.0)
+        action = jp.where(state.env_steps < cfg.learning_starts, uniform, noisy)
+
+        env_state = jax.vmap(self.env.step)(state.env_state, action)
+        next_obs, done = env_state.info["last_obs"], env_state.done
+        terminal = done * (1.0 - env_state.info["truncation"])
+
+        intrinsic, metrics = state.intrinsic, {}
+        reward_int = jp.zeros(self.num_envs)
+        if self.intrinsic is not None:
+            reward_int, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, intrinsic_hyper(h))
+        discount = jp.full(self.num_envs, h.discount)
+        single = Transition(obs, action, env_state.reward, reward_int, next_obs, terminal, discount, next_obs)
+        push = lambda w, x: jp.concatenate([w[1:], x[None]], axis=0)
+        window = jax.tree.map(push, state.window, single)
+        window_done = push(state.window_done, done)
+        env_steps = state.env_steps + self.num_envs
+        buffer = jax.lax.cond(  # the first n - 1 iterations have no full window yet
+            env_steps >= cfg.n_step * self.num_envs,
+            lambda: self.buffer.add(state.buffer, n_step(window, window_done, h.discount)),
+            lambda: state.buffer,
+        )
+
+        learner, intrinsic, update_metrics = jax.lax.cond(
+            env_steps >= max(cfg.learning_starts, cfg.batch_size),
+            lambda: self._updates(state.learner, intrinsic, buffer, h, k_sample, k_update),
+            lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h)),
+        )
+        episode_return, episode_intrinsic, episode = episode_metrics(
+            env_state, env_state.reward, reward_int, state.episode_return, state.episode_intrinsic
+        )
+        metrics = {**metrics, **episode, **update_metrics, "explore/sigma": sigma}
+        new_state = state.replace(
+            env_state=env_state,
+            learner=learner,
+            intrinsic=intrinsic,
+            buffer=buffer,
+            window=window,
+            window_done=window_done,
+            rng=rng,
+            env_steps=env_steps,
+            episode_return=episode_return,
+            episode_intrinsic=episode_intrinsic,
+        )
+        return new_state, metrics
+
+    def _updates(self, learner, intrinsic, buffer, h: Hyper, k_sample, k_update):
+        """`updates_per_step` updates on batches sampled together and scanned over."""
+        cfg = self.config
+        sample = self.buffer.sample(buffer, k_sample).experience
+        batches = jax.tree.map(lambda x: x.reshape(cfg.updates_per_step, cfg.batch_size, *x.shape[1:]), sample)
+
+        def one(carry, inputs):
+            learner, intrinsic = carry
+            batch, key = inputs
+            learner, metrics = self.learner.update(learner, batch, key, learner_hyper(h))
+            if self.intrinsic is not None:
+                intrinsic, more = self.intrinsic.update(intrinsic, batch.obs, batch.action, batch.step_obs, intrinsic_hyper(h))
+                metrics = {**metrics, **more}
+            return (learner, intrinsic), metrics
+
+        keys = jax.random.split(k_update, cfg.updates_per_step)
+        (learner, intrinsic), metrics = jax.lax.scan(one, (learner, intrinsic), (batches, keys))
+        metrics = {f"update/{k}": jp.mean(v) for k, v in metrics.items()}
+        metrics["count/updates"] = jp.asarray(cfg.updates_per_step, jp.float32)
+        metrics["count/update_iterations"] = jp.ones(())
+        return learner, intrinsic, metrics
+
+    def _no_update_metrics(self, learner, intrinsic, buffer, h):
+        shapes = jax.eval_shape(lambda: self._updates(learner, intrinsic, buffer, h, jax.random.PRNGKey(0), jax.random.PRNGKey(0))[2])
+        return jax.tree.map(lambda s: jp.zeros(s.shape, s.dtype), shapes)

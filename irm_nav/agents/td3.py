@@ -1,0 +1,117 @@
+"""TD3 learner (Fujimoto et al. 2018): twin critics, clipped double-Q, target policy
+smoothing, delayed actor and target updates. With one critic head, no smoothing and no
+delay the same learner is DDPG (see ddpg.py).
+
+`update` is a pure (state, batch) -> (state, metrics) function.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import optax
+from flax import struct
+from jax import numpy as jp
+
+from irm_nav.agents import losses
+from irm_nav.agents.networks import Actor, Critic
+from irm_nav.replay import Transition
+
+
+class LearnerSpec(NamedTuple):
+    """Static choices that distinguish TD3 from DDPG."""
+
+    heads: int = 2  # critics; min over them in the target
+    policy_delay: int = 2  # critic updates per actor / target update
+    target_smoothing: bool = True  # noise on the target action
+
+
+class LearnerHyper(NamedTuple):
+    """Traced scalars (can be vmapped over)."""
+
+    actor_lr: jp.ndarray
+    critic_lr: jp.ndarray
+    tau: jp.ndarray
+    policy_noise: jp.ndarray
+    noise_clip: jp.ndarray
+    intrinsic_weight: jp.ndarray
+
+
+@struct.dataclass
+class LearnerState:
+    actor: dict
+    critic: dict
+    target_actor: dict
+    target_critic: dict
+    actor_opt: optax.OptState
+    critic_opt: optax.OptState
+    critic_updates: jp.ndarray  # int32
+
+
+def adam(lr) -> optax.GradientTransformation:
+    """Adam whose learning rate lives in its state, so it can be traced and vmapped."""
+    return optax.inject_hyperparams(optax.adam)(learning_rate=lr)
+
+
+class TD3:
+    def __init__(self, spec: LearnerSpec, hidden: tuple[int, ...], obs_size: int, action_size: int):
+        self.spec = spec
+        self.actor = Actor(hidden, action_size)
+        self.critic = Critic(hidden, spec.heads)
+        self.obs_size, self.action_size = obs_size, action_size
+
+    def init(self, key: jax.Array, hyper: LearnerHyper) -> LearnerState:
+        k_actor, k_critic = jax.random.split(key)
+        obs, action = jp.zeros((1, self.obs_size)), jp.zeros((1, self.action_size))
+        actor = self.actor.init(k_actor, obs)
+        critic = self.critic.init(k_critic, obs, action)
+        return LearnerState(
+            actor=actor,
+            critic=critic,
+            target_actor=actor,
+            target_critic=critic,
+            actor_opt=adam(hyper.actor_lr).init(actor),
+            critic_opt=adam(hyper.critic_lr).init(critic),
+            critic_updates=jp.zeros((), jp.int32),
+        )
+
+    def act(self, state: LearnerState, obs: jp.ndarray) -> jp.ndarray:
+        return self.actor.apply(state.actor, obs)
+
+    def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper: LearnerHyper):
+        """One critic step; every `policy_delay`-th call also an actor step and Polyak targets."""
+        reward = batch.reward + hyper.intrinsic_weight * batch.intrinsic
+        smoothing = hyper.policy_noise if self.spec.target_smoothing else jp.zeros_like(hyper.policy_noise)
+        target = losses.td3_target(
+            self.actor.apply, self.critic.apply, state.target_actor, state.target_critic,
+            batch.next_obs, reward, batch.terminal, batch.discount, smoothing, hyper.noise_clip, key,
+        )  # fmt: skip
+        (critic_loss, q), grads = jax.value_and_grad(losses.critic_loss, has_aux=True)(
+            state.critic, self.critic.apply, batch.obs, batch.action, target
+        )
+        updates, critic_opt = adam(hyper.critic_lr).update(grads, state.critic_opt)
+        critic = optax.apply_updates(state.critic, updates)
+        critic_updates = state.critic_updates + 1
+
+        def actor_and_targets(_):
+            actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor.apply, critic, self.critic.apply, batch.obs)
+            updates, actor_opt = adam(hyper.actor_lr).update(grads, state.actor_opt)
+            actor = optax.apply_updates(state.actor, updates)
+            targets = (losses.polyak(state.target_actor, actor, hyper.tau), losses.polyak(state.target_critic, critic, hyper.tau))
+            return actor, actor_opt, *targets, actor_loss
+
+        def keep(_):
+            return state.actor, state.actor_opt, state.target_actor, state.target_critic, jp.zeros(())
+
+        delayed = critic_updates % self.spec.policy_delay == 0
+        actor, actor_opt, target_actor, target_critic, actor_loss = jax.lax.cond(delayed, actor_and_targets, keep, None)
+        new_state = LearnerState(actor, critic, target_actor, target_critic, actor_opt, critic_opt, critic_updates)
+        metrics = {
+            "loss/critic": critic_loss,
+            "loss/actor": actor_loss,
+            "actor_updates": delayed.astype(jp.float32),
+            "q/mean": jp.mean(q[0]),
+            "q/target": jp.mean(target),
+        }
+        return new_state, metrics

@@ -1,0 +1,417 @@
+"""Training: `make_train(config)` builds pure, jittable functions; `run` is the thin impure
+loop around them (progress, logs, checkpoints, evaluation).
+
+Outline
+  make_train(config) -> Trainer
+    init(key, hyper)   -> state                     pure
+    chunk(state)       -> (state, metrics)          pure: `iterations_per_call` iterations in lax.scan
+    train(key, hyper)  -> (state, metrics per call) pure: init + all chunks in lax.scan, so
+                          jax.vmap(train) runs several seeds / hyperparameters in one program
+  run(config, ...)     the command line's loop: jit(chunk) again and again, logging every
+                       call, checkpointing every `checkpoint_every_s`, evaluating on held-out
+                       start/goal pairs every `eval_every_calls` and at the end.
+
+    python -m irm_nav.train ENV=static_maze ALGO=irm_td3 SEED=0 STEPS=... NUM_ENVS=...
+        PRESET=gpu|cpu|paper|test OUT=runs [RUN=name] [field=value ...] [env.field=value ...]
+        [--resume] [--help]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Literal, NamedTuple
+
+import jax
+from jax import numpy as jp
+
+from irm_nav import envs
+from irm_nav.agents import ALGORITHMS, make_agent
+from irm_nav.agents.common import Hyper
+from irm_nav.checkpoint import Checkpointer, load_config, save_config
+from irm_nav.config import ConfigError, describe, parse_key_values, replace_checked, require
+from irm_nav.evaluation import run_episodes, summarize
+
+Algo = Literal["irm_td3", "icm_td3", "td3", "ddpg", "a3c"]
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Training configuration. Defaults are the `gpu` preset: thousands of environments,
+    large batches. `paper` restores the lineage's one environment and batch 40."""
+
+    algo: Algo = "irm_td3"
+    env: str = "static_maze"
+    env_overrides: tuple[str, ...] = ()  # "field=value" items for the environment (CLI: env.field=value)
+    seed: int = 0
+    total_env_steps: int = 40_000_000  # all environments together
+    num_envs: int = 4096
+    # off-policy agents (ddpg, td3, icm_td3, irm_td3)
+    batch_size: int = 4096
+    updates_per_step: int = 2  # gradient updates per vectorised step (of num_envs transitions)
+    buffer_size: int = 2_000_000
+    learning_starts: int = 200_000  # env steps of uniform random actions before updates start
+    hidden: tuple[int, ...] = (800, 600)  # actor and critic (the lineage's 800-600)
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    discount: float = 0.99
+    n_step: int = 3  # TD targets over n steps (the paper's TD3 is one-step: the paper preset uses 1)
+    tau: float = 0.005
+    policy_noise: float = 0.2  # target policy smoothing (TD3)
+    noise_clip: float = 0.5
+    policy_delay: int = 2  # critic updates per actor / target update (TD3 family; DDPG uses 1)
+    expl_noise_start: float = 1.0  # Gaussian exploration noise std, decaying linearly ...
+    expl_noise_end: float = 0.1
+    expl_noise_decay_steps: int = 20_000_000  # ... over this many env steps
+    # intrinsic reward mechanism (icm_td3, irm_td3)
+    intrinsic_weight: float = 0.1  # r = r_ext + intrinsic_weight * r_int (r_int normalised)
+    intrinsic_lr: float = 3e-4
+    icm_beta: float = 0.2  # ICM loss: (1 - beta) * inverse + beta * forward
+    icm_eta: float = 0.01  # ICM reward scale (before normalisation)
+    intrinsic_gamma: float = 0.99  # discount of the intrinsic return whose running std scales rewards
+    intrinsic_hidden: tuple[int, ...] = (256, 256)
+    intrinsic_features: int = 64
+    # a3c
+    a3c_n_steps: int = 5
+    a3c_lr: float = 3e-4
+    entropy_coef: float = 0.01
+    value_coef: float = 0.5
+    # the loop
+    iterations_per_call: int = 50  # iterations per jitted host call (= one log line)
+    eval_episodes: int = 1000  # held-out start/goal pairs for evaluation
+    eval_seed: int = 2_000_003  # held-out pairs come from this seed, never used in training
+    eval_every_calls: int = 25  # 0: evaluate only at the end
+    target_success: float = 0.0  # stop once held-out success reaches this (0: train the full budget)
+    checkpoint_every_s: float = 120.0
+
+    def check(self) -> None:
+        for name in ("total_env_steps", "num_envs", "batch_size", "updates_per_step", "buffer_size", "iterations_per_call", "eval_episodes"):
+            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self.env in envs.names(), f"unknown environment {self.env!r}; choose one of: {', '.join(envs.names())}")
+        require(self.batch_size <= self.buffer_size, f"batch_size ({self.batch_size}) must not exceed buffer_size ({self.buffer_size})")
+        require(
+            self.num_envs <= self.buffer_size,
+            f"num_envs ({self.num_envs}) must not exceed buffer_size ({self.buffer_size}): one step must fit",
+        )
+        require(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
+        require(len(self.hidden) >= 1 and min(self.hidden) >= 1, f"hidden must list positive layer sizes, got {self.hidden}")
+        require(self.policy_delay >= 1, f"policy_delay must be >= 1, got {self.policy_delay}")
+        require(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
+        require(self.a3c_n_steps >= 1, f"a3c_n_steps must be >= 1, got {self.a3c_n_steps}")
+        for name in ("actor_lr", "critic_lr", "intrinsic_lr", "a3c_lr", "tau"):
+            require(0 < getattr(self, name) < math.inf, f"{name} must be > 0, got {getattr(self, name)}")
+        require(0 < self.discount <= 1, f"discount must be in (0, 1], got {self.discount}")
+        require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
+        require(0 <= self.icm_beta <= 1, f"icm_beta must be in [0, 1], got {self.icm_beta}")
+        require(self.intrinsic_weight >= 0, f"intrinsic_weight must be >= 0, got {self.intrinsic_weight}")
+        require(0 <= self.target_success <= 1, f"target_success must be in [0, 1], got {self.target_success}")
+        for item in self.env_overrides:
+            require("=" in item, f"env override {item!r} must be field=value")
+        envs.default_config(self.env)  # the name is valid
+        replace_checked(envs.default_config(self.env), **self.env_kwargs())
+
+    def env_kwargs(self) -> dict:
+        """Environment overrides; networks get the normalised observation unless told otherwise."""
+        kwargs = {"normalize_obs": True}
+        kwargs.update(item.split("=", 1) for item in self.env_overrides)
+        return kwargs
+
+
+PRESETS: dict[str, dict] = {
+    # thousands of environments on one GPU (the defaults above)
+    "gpu": {},
+    # a few minutes on a 2-core CPU, still learning
+    "cpu": dict(
+        total_env_steps=300_000, num_envs=64, batch_size=256, updates_per_step=1, buffer_size=200_000,
+        learning_starts=10_000, hidden=(256, 256), actor_lr=1e-3, critic_lr=1e-3, intrinsic_lr=1e-3,
+        expl_noise_decay_steps=150_000, intrinsic_hidden=(128, 128), iterations_per_call=200,
+        eval_episodes=200, eval_every_calls=5,
+    ),
+    # the lineage's setting: one environment, batch 40, one update per environment step
+    "paper": dict(
+        total_env_steps=1_000_000, num_envs=1, batch_size=40, updates_per_step=1, buffer_size=1_000_000,
+        learning_starts=10_000, hidden=(800, 600), actor_lr=1e-3, critic_lr=1e-3, intrinsic_lr=1e-3, n_step=1,
+        expl_noise_decay_steps=500_000, iterations_per_call=1000, eval_every_calls=50,
+    ),
+    # tiny networks and budgets for tests
+    "test": dict(
+        total_env_steps=6_400, num_envs=16, batch_size=64, updates_per_step=1, buffer_size=10_000,
+        learning_starts=320, hidden=(32, 32), actor_lr=1e-3, critic_lr=1e-3, intrinsic_lr=1e-3,
+        expl_noise_decay_steps=3_000, intrinsic_hidden=(32, 32), intrinsic_features=8,
+        iterations_per_call=50, eval_episodes=32, eval_every_calls=0, checkpoint_every_s=0.0,
+    ),
+}
+
+
+def default_preset() -> str:
+    return "gpu" if jax.default_backend() == "gpu" else "cpu"
+
+
+def make_config(preset: str | None = None, **overrides) -> TrainConfig:
+    """A checked config: the preset's values, then `overrides` (strings are parsed)."""
+    preset = preset or default_preset()
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; choose one of: {', '.join(PRESETS)}")
+    return replace_checked(replace_checked(TrainConfig(), **PRESETS[preset]), **overrides)
+
+
+def hyper_from_config(config: TrainConfig) -> Hyper:
+    return Hyper(*(jp.float32(getattr(config, name)) for name in Hyper._fields))
+
+
+class Trainer(NamedTuple):
+    config: TrainConfig
+    env: envs.NavEnv
+    agent: object
+    init: callable
+    chunk: callable
+    train: callable
+    num_calls: int
+
+
+def make_env(config: TrainConfig) -> envs.NavEnv:
+    return envs.make(config.env, **config.env_kwargs())
+
+
+def make_train(config: TrainConfig, env: envs.NavEnv | None = None) -> Trainer:
+    config.check()
+    env = env or make_env(config)
+    agent = make_agent(config.algo, config, env)
+    steps_per_iteration = config.num_envs * (config.a3c_n_steps if config.algo == "a3c" else 1)
+    num_calls = max(1, math.ceil(config.total_env_steps / (steps_per_iteration * config.iterations_per_call)))
+
+    def init(key, hyper=None):
+        return agent.init(key, hyper_from_config(config) if hyper is None else hyper)
+
+    def chunk(state):
+        state, metrics = jax.lax.scan(lambda s, _: agent.iteration(s), state, None, length=config.iterations_per_call)
+        return state, reduce_metrics(metrics)
+
+    def train(key, hyper=None):
+        return jax.lax.scan(lambda s, _: chunk(s), init(key, hyper), None, length=num_calls)
+
+    return Trainer(config, env, agent, init, chunk, train, num_calls)
+
+
+def reduce_metrics(stacked: dict) -> dict:
+    """Per-iteration metrics -> one value per call: counts and sums added, update metrics
+    averaged over the iterations that updated, the rest averaged."""
+    updated = jp.maximum(jp.sum(stacked["count/update_iterations"]), 1.0)
+    out = {}
+    for key, value in stacked.items():
+        if key.startswith(("count/", "sum/")):
+            out[key] = jp.sum(value)
+        elif key.startswith("update/"):
+            out[key] = jp.sum(value) / updated
+        else:
+            out[key] = jp.mean(value)
+    return out
+
+
+def summarize_call(metrics: dict) -> dict:
+    """Host-side scalars of one call: rates and means from the counts."""
+    m = {k: float(v) for k, v in metrics.items()}
+    episodes = max(m["count/episodes"], 1.0)
+    steps = max(m["count/env_steps"], 1.0)
+    out = {
+        "episodes": m["count/episodes"],
+        "train/success_rate": m["count/goals"] / episodes,
+        "train/collision_rate": m["count/collisions"] / episodes,
+        "train/timeout_rate": m["count/timeouts"] / episodes,
+        "train/episode_return": m["sum/episode_return"] / episodes,
+        "train/episode_intrinsic": m["sum/episode_intrinsic"] / episodes,
+        "train/episode_length": m["sum/episode_length"] / episodes,
+        "reward/external": m["sum/reward_external"] / steps,
+        "reward/intrinsic": m["sum/reward_intrinsic"] / steps,
+        "updates": m["count/updates"],
+    }
+    out.update({k.removeprefix("update/"): v for k, v in m.items() if k.startswith("update/")})
+    out.update({k: v for k, v in m.items() if not k.startswith(("count/", "sum/", "update/"))})
+    return out
+
+
+# Which module a non-finite loss or parameter belongs to, for the divergence message.
+_LOSS_MODULES = {"loss/critic": "critic", "loss/actor": "actor", "loss/icm": "ICM", "loss/rem": "REM", "loss/a3c": "A3C"}
+
+
+class TrainingDiverged(RuntimeError):
+    pass
+
+
+def find_nan(summary: dict, state) -> str | None:
+    """Names the module whose loss or parameters went NaN/inf, or None if all is finite."""
+    for key, module in _LOSS_MODULES.items():
+        if key in summary and not math.isfinite(summary[key]):
+            return f"{module} loss is {summary[key]}"
+    for path, leaf in jax.tree_util.tree_leaves_with_path(_params_of(state)):
+        if not bool(jp.all(jp.isfinite(leaf))):
+            return f"non-finite parameters in {jax.tree_util.keystr(path[:2])}"
+    return None
+
+
+def _params_of(state) -> dict:
+    if hasattr(state, "learner"):
+        out = {"actor": state.learner.actor, "critic": state.learner.critic}
+        if state.intrinsic is not None:
+            out.update(ICM=state.intrinsic.icm_params, REM=state.intrinsic.rem_params)
+        return out
+    return {"A3C": state.params}
+
+
+def run_name(config: TrainConfig) -> str:
+    return f"{config.env}-{config.algo}-s{config.seed}"
+
+
+def config_to_json(config: TrainConfig) -> dict:
+    return dataclasses.asdict(config)
+
+
+def config_from_json(data: dict) -> TrainConfig:
+    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    return replace_checked(TrainConfig(), **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k in fields})
+
+
+def make_evaluate(trainer: Trainer):
+    """A jitted (state) -> per-episode arrays: the deterministic policy on the held-out
+    start/goal pairs drawn from `eval_seed` (the same pairs at every evaluation)."""
+    cfg = trainer.config
+    key = jax.random.PRNGKey(cfg.eval_seed)
+    return jax.jit(lambda state: run_episodes(trainer.env, trainer.agent.policy(state), key, cfg.eval_episodes))
+
+
+def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, resume: bool = False, progress: bool = True) -> dict:
+    """Trains with logging and checkpoints; returns the final summary (also in summary.json)."""
+    from tqdm import tqdm
+
+    from irm_nav.logger import Logger
+
+    run_dir = Path(out) / (name or run_name(config))
+    if resume:
+        config = config_from_json(load_config(run_dir))
+    elif (run_dir / "checkpoints").exists():
+        raise ConfigError(f"{run_dir} already holds a run; pass --resume to continue it, or choose another OUT/RUN")
+    trainer = make_train(config)
+    save_config(run_dir, config_to_json(config))
+    checkpointer = Checkpointer(run_dir)
+    t_start = time.perf_counter()
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(config.seed))
+    calls_done = 0
+    if resume and checkpointer.latest_step() is not None:
+        calls_done = checkpointer.latest_step()
+        state = checkpointer.restore(state)
+        print(f"resumed {run_dir} after call {calls_done} ({int(state.env_steps):,} env steps)")
+    chunk = jax.jit(trainer.chunk, donate_argnums=0)
+    evaluate = make_evaluate(trainer)
+    logger = Logger(run_dir)
+    bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not progress, unit="call", dynamic_ncols=True)
+    last_save = time.perf_counter()
+    reached_target_s = None
+    eval_summary = {}
+    try:
+        for call in range(calls_done, trainer.num_calls):
+            t0 = time.perf_counter()
+            state, metrics = chunk(state)
+            metrics = jax.device_get(metrics)
+            dt = time.perf_counter() - t0
+            summary = summarize_call(metrics)
+            problem = find_nan(summary, state)
+            if problem:
+                raise TrainingDiverged(f"training diverged at call {call + 1}: {problem}; the last good checkpoint is kept in {checkpointer.dir}")
+            env_steps = int(state.env_steps)
+            summary.update({"time/wall_s": time.perf_counter() - t_start, "time/env_steps_per_s": metrics["count/env_steps"] / dt, "time/updates_per_s": summary["updates"] / dt})
+            last = call + 1 == trainer.num_calls
+            evaluate_now = last or (config.eval_every_calls and (call + 1) % config.eval_every_calls == 0)
+            eval_summary = summarize(jax.device_get(evaluate(state))) if evaluate_now else {}
+            summary.update({f"eval/{k}": float(eval_summary.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass")})
+            logger.write(env_steps, summary)
+            bar.update(1)
+            bar.set_postfix_str(
+                f"{summary['time/env_steps_per_s'] / 1e3:,.0f}k steps/s  return {summary['train/episode_return']:.1f}  "
+                f"success {summary['train/success_rate']:.2f}  intrinsic {summary['reward/intrinsic']:.3f}"
+                + (f"  eval success {eval_summary['success_rate']:.2f}" if eval_summary else "")
+            )
+            target_hit = config.target_success and eval_summary and eval_summary["success_rate"] >= config.target_success
+            if target_hit and reached_target_s is None:
+                reached_target_s = time.perf_counter() - t_start
+            if last or target_hit or time.perf_counter() - last_save >= config.checkpoint_every_s:
+                checkpointer.save(call + 1, state)
+                last_save = time.perf_counter()
+            if target_hit:
+                break
+    finally:
+        bar.close()
+        logger.close()
+        checkpointer.close()
+    if not eval_summary:
+        eval_summary = summarize(jax.device_get(evaluate(state)))
+    result = {
+        "run": str(run_dir),
+        "config": config_to_json(config),
+        "env_steps": int(state.env_steps),
+        "wall_s": time.perf_counter() - t_start,
+        "time_to_target_s": reached_target_s,
+        "eval": eval_summary,
+        "device": f"{jax.devices()[0].platform}:{getattr(jax.devices()[0], 'device_kind', '')}",
+    }
+    (run_dir / "summary.json").write_text(json.dumps(result, indent=1))
+    print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s; held-out success {eval_summary['success_rate']:.3f} "
+          f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes); logs in {run_dir}")
+    return result
+
+
+# -- command line -----------------------------------------------------------------------
+
+_ALIASES = {"ENV": "env", "ALGO": "algo", "SEED": "seed", "STEPS": "total_env_steps", "NUM_ENVS": "num_envs"}
+
+USAGE = """usage: python -m irm_nav.train [KEY=VALUE ...] [--resume] [--help]
+
+  ENV=static_maze  ALGO=irm_td3  SEED=0  STEPS=<total env steps>  NUM_ENVS=<n>
+  PRESET=gpu|cpu|paper|test (default: gpu on a GPU, cpu otherwise)  OUT=runs  RUN=<name>
+  any training field by name (below), and environment fields as env.<field>=value
+  --resume   continue OUT/RUN from its last checkpoint (with its saved config)
+
+Watch it: tensorboard --logdir OUT  (or read OUT/RUN/metrics.csv)
+"""
+
+
+def parse_args(argv: list[str]) -> tuple[TrainConfig, dict]:
+    flags = [a for a in argv if a.startswith("--")]
+    unknown = [f for f in flags if f not in ("--resume", "--help", "-h")]
+    if unknown:
+        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --resume, --help")
+    args = parse_key_values([a for a in argv if not a.startswith("--")])
+    preset = args.pop("PRESET", None)
+    options = {"out": args.pop("OUT", "runs"), "name": args.pop("RUN", None), "resume": "--resume" in flags}
+    overrides, env_overrides = {}, []
+    for key, value in args.items():
+        if key.startswith("env."):
+            env_overrides.append(f"{key[4:]}={value}")
+        else:
+            overrides[_ALIASES.get(key, key)] = value
+    if env_overrides:
+        overrides["env_overrides"] = tuple(env_overrides)
+    return make_config(preset, **overrides), options
+
+
+def main(argv: list[str]) -> None:
+    if "--help" in argv or "-h" in argv:
+        print(USAGE)
+        print("training fields (defaults of the gpu preset; see PRESETS in irm_nav/train.py):")
+        print(describe(TrainConfig()))
+        return
+    try:
+        config, options = parse_args(argv)
+        print(f"{config.algo} on {config.env}: {config.num_envs} envs, {config.total_env_steps:,} env steps, "
+              f"device {jax.devices()[0].platform}", flush=True)
+        run(config, **options)
+    except (ConfigError, TrainingDiverged, FileNotFoundError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

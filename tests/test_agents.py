@@ -1,0 +1,225 @@
+"""TD3 / DDPG / A3C learners and the intrinsic modules, against hand-computed cases."""
+
+import jax
+import numpy as np
+import pytest
+from jax import numpy as jp
+
+from irm_nav.agents import losses
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper, RunningMeanStd
+from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec
+from irm_nav.replay import Transition
+
+OBS, ACT = 6, 2
+HYPER = LearnerHyper(*(jp.float32(x) for x in (1e-3, 1e-3, 0.05, 0.2, 0.5, 0.0)))
+
+
+def batch(key, n=32, terminal_every=4):
+    k = jax.random.split(key, 4)
+    next_obs = jax.random.normal(k[3], (n, OBS))
+    return Transition(
+        obs=jax.random.normal(k[0], (n, OBS)),
+        action=jax.random.uniform(k[1], (n, ACT), minval=-1, maxval=1),
+        reward=jax.random.normal(k[2], (n,)),
+        intrinsic=jp.zeros(n),
+        next_obs=next_obs,
+        terminal=(jp.arange(n) % terminal_every == 0).astype(jp.float32),
+        discount=jp.full(n, 0.9),
+        step_obs=next_obs,
+    )
+
+
+def test_td3_target_matches_hand_computation():
+    # linear "networks" so the target can be computed by hand in numpy
+    actor_apply = lambda p, s: jp.tanh(s @ p)
+    critic_apply = lambda p, s, a: jp.stack([s @ p[0] + a @ p[1], s @ p[2] + a @ p[3]])
+    rng = np.random.default_rng(0)
+    actor = jp.asarray(rng.normal(size=(OBS, ACT)), jp.float32)
+    critic = [jp.asarray(rng.normal(size=shape), jp.float32) for shape in [(OBS,), (ACT,), (OBS,), (ACT,)]]
+    next_obs = jp.asarray(rng.normal(size=(5, OBS)), jp.float32)
+    reward = jp.asarray([1.0, -2.0, 0.5, 0.0, 3.0])
+    terminal = jp.asarray([0.0, 1.0, 0.0, 0.0, 1.0])
+    key = jax.random.PRNGKey(3)
+    y = losses.td3_target(actor_apply, critic_apply, actor, critic, next_obs, reward, terminal, 0.9, 0.4, 0.5, key)
+
+    eps = np.clip(0.4 * np.asarray(jax.random.normal(key, (5, ACT))), -0.5, 0.5)
+    assert (np.abs(0.4 * np.asarray(jax.random.normal(key, (5, ACT)))) > 0.5).any()  # clipping exercised
+    a = np.clip(np.tanh(np.asarray(next_obs) @ np.asarray(actor)) + eps, -1, 1)
+    c = [np.asarray(x) for x in critic]
+    q = np.minimum(np.asarray(next_obs) @ c[0] + a @ c[1], np.asarray(next_obs) @ c[2] + a @ c[3])
+    expected = np.asarray(reward) + 0.9 * (1 - np.asarray(terminal)) * q
+    np.testing.assert_allclose(np.asarray(y), expected, rtol=1e-5, atol=1e-5)
+    # terminal transitions do not bootstrap: their target is the reward itself
+    np.testing.assert_allclose(np.asarray(y)[[1, 4]], [-2.0, 3.0])
+
+    loss, qs = losses.critic_loss(critic, critic_apply, next_obs, jp.asarray(a, jp.float32), y)
+    q_all = np.stack([np.asarray(next_obs) @ c[0] + a @ c[1], np.asarray(next_obs) @ c[2] + a @ c[3]])
+    assert float(loss) == pytest.approx(float(np.sum(np.mean((q_all - expected) ** 2, axis=1))), rel=1e-5)
+
+
+def test_td3_delays_actor_and_moves_targets_by_tau():
+    td3 = TD3(LearnerSpec(heads=2, policy_delay=2), (16, 16), OBS, ACT)
+    state = td3.init(jax.random.PRNGKey(0), HYPER)
+    update = jax.jit(td3.update)
+    leaf = lambda tree: np.asarray(jax.tree.leaves(tree)[0])
+    for i in range(1, 7):
+        previous = state
+        state, metrics = update(state, batch(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i), HYPER)
+        assert not np.array_equal(leaf(state.critic), leaf(previous.critic))  # critic: every step
+        delayed = i % 2 == 0
+        assert float(metrics["actor_updates"]) == float(delayed)
+        assert np.array_equal(leaf(state.actor), leaf(previous.actor)) != delayed
+        if delayed:
+            expected = jax.tree.map(lambda t, o: 0.05 * o + 0.95 * t, previous.target_critic, state.critic)
+            for got, want in zip(jax.tree.leaves(state.target_critic), jax.tree.leaves(expected)):
+                np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6, atol=1e-7)
+            expected = jax.tree.map(lambda t, o: 0.05 * o + 0.95 * t, previous.target_actor, state.actor)
+            for got, want in zip(jax.tree.leaves(state.target_actor), jax.tree.leaves(expected)):
+                np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6, atol=1e-7)
+        else:
+            for got, want in zip(jax.tree.leaves(state.target_critic), jax.tree.leaves(previous.target_critic)):
+                np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+    assert int(state.critic_updates) == 6
+
+
+def test_every_critic_layer_gets_a_gradient():
+    td3 = TD3(LearnerSpec(), (16, 16), OBS, ACT)
+    state = td3.init(jax.random.PRNGKey(0), HYPER)
+    b = batch(jax.random.PRNGKey(1))
+    target = jp.ones(32)
+    grads = jax.grad(lambda p: losses.critic_loss(p, td3.critic.apply, b.obs, b.action, target)[0])(state.critic)
+    kernels = [g for path, g in jax.tree_util.tree_leaves_with_path(grads) if "kernel" in jax.tree_util.keystr(path)]
+    assert len(kernels) == 6  # two heads x three layers
+    assert all(float(jp.abs(g).max()) > 0 for g in kernels)
+
+
+def test_ddpg_is_one_critic_without_smoothing_or_delay():
+    from irm_nav.agents import ALGORITHMS
+
+    spec = ALGORITHMS["ddpg"].learner
+    assert (spec.heads, spec.policy_delay, spec.target_smoothing) == (1, 1, False)
+    td3 = TD3(spec, (16, 16), OBS, ACT)
+    state = td3.init(jax.random.PRNGKey(0), HYPER)
+    new, metrics = td3.update(state, batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2), HYPER)
+    assert float(metrics["actor_updates"]) == 1.0  # actor every step
+    # the target uses the target actor's action exactly (no noise): same key-independent value
+    b = batch(jax.random.PRNGKey(5))
+    y1 = losses.td3_target(td3.actor.apply, td3.critic.apply, state.target_actor, state.target_critic, b.next_obs, b.reward, b.terminal, 0.9, 0.0, 0.5, jax.random.PRNGKey(0))
+    y2 = losses.td3_target(td3.actor.apply, td3.critic.apply, state.target_actor, state.target_critic, b.next_obs, b.reward, b.terminal, 0.9, 0.0, 0.5, jax.random.PRNGKey(9))
+    np.testing.assert_array_equal(np.asarray(y1), np.asarray(y2))
+
+
+INTRINSIC_HYPER = IntrinsicHyper(jp.float32(1e-3), jp.float32(0.2), jp.float32(1.0), jp.float32(0.99))
+
+
+@pytest.fixture(scope="module")
+def intrinsic():
+    module = Intrinsic(IntrinsicConfig(use_icm=True, use_rem=True, hidden=(64, 64), features=16), OBS, ACT)
+    state = module.init(jax.random.PRNGKey(0), 8, INTRINSIC_HYPER)
+    return module, state
+
+
+def trained_on(module, state, b, steps=300):
+    update = jax.jit(module.update)
+    history = []
+    for _ in range(steps):
+        state, metrics = update(state, b.obs, b.action, b.next_obs, INTRINSIC_HYPER)
+        history.append({k: float(v) for k, v in metrics.items()})
+    return state, history
+
+
+def test_icm_and_rem_losses_fall_and_rem_target_is_fixed(intrinsic):
+    module, state = intrinsic
+    b = batch(jax.random.PRNGKey(1), n=64)
+    state = state.replace(obs_rms=state.obs_rms.update(b.obs))
+    new, history = trained_on(module, state, b)
+    assert history[-1]["loss/icm"] < 0.5 * history[0]["loss/icm"]
+    assert history[-1]["loss/rem"] < 0.2 * history[0]["loss/rem"]
+    for got, want in zip(jax.tree.leaves(new.rem_target), jax.tree.leaves(state.rem_target)):
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+    assert not np.array_equal(np.asarray(jax.tree.leaves(new.rem_params)[0]), np.asarray(jax.tree.leaves(state.rem_params)[0]))
+
+
+def test_intrinsic_reward_is_larger_for_novel_states(intrinsic):
+    module, state = intrinsic
+    seen = batch(jax.random.PRNGKey(1), n=64)
+    state = state.replace(obs_rms=state.obs_rms.update(seen.obs))
+    state, _ = trained_on(module, state, seen)
+    novel = batch(jax.random.PRNGKey(2), n=64)
+    novel = novel._replace(obs=novel.obs + 2.0, next_obs=novel.next_obs + 2.0)  # a region never trained on
+    icm_seen, rem_seen = module.raw_rewards(state, seen.obs, seen.action, seen.next_obs, 1.0)
+    icm_new, rem_new = module.raw_rewards(state, novel.obs, novel.action, novel.next_obs, 1.0)
+    assert float(jp.mean(icm_new)) > 3 * float(jp.mean(icm_seen))
+    assert float(jp.mean(rem_new)) > 3 * float(jp.mean(rem_seen))
+
+
+def test_intrinsic_return_stops_at_episode_end(intrinsic):
+    module, state = intrinsic
+    b = batch(jax.random.PRNGKey(3), n=8)
+    done = jp.array([0, 1, 0, 0, 1, 0, 0, 0], jp.float32)
+    reward, new, _ = module.collect(state, b.obs, b.action, b.next_obs, done, INTRINSIC_HYPER)
+    assert float(jp.min(reward)) >= 0.0
+    # the running intrinsic return restarts where an episode ended and keeps going elsewhere
+    assert np.all(np.asarray(new.icm_return)[[1, 4]] == 0) and np.all(np.asarray(new.rem_return)[[1, 4]] == 0)
+    assert np.all(np.asarray(new.icm_return)[[0, 2, 3]] > 0)
+    # a second step: ended environments accumulate only the new episode's reward
+    reward2, newer, _ = module.collect(new, b.obs, b.action, b.next_obs, jp.zeros(8), INTRINSIC_HYPER)
+    icm2, _ = module.raw_rewards(new, b.obs, b.action, b.next_obs, 1.0)
+    np.testing.assert_allclose(np.asarray(newer.icm_return)[[1, 4]], np.asarray(icm2)[[1, 4]], rtol=1e-6)
+
+
+def test_irm_combination():
+    module = Intrinsic(IntrinsicConfig(use_icm=True, use_rem=True), OBS, ACT)
+    r = module.combine(jp.array([1.0, 4.0, 0.0]), jp.array([1.0, 1.0, 2.0]))
+    np.testing.assert_allclose(np.asarray(r), [1.0, 7.0 / 3.0, 2.0 / 3.0], rtol=1e-6)
+    only_icm = Intrinsic(IntrinsicConfig(use_icm=True, use_rem=False), OBS, ACT)
+    np.testing.assert_allclose(np.asarray(only_icm.combine(jp.array([2.0]), jp.array([5.0]))), [2.0])
+
+
+def test_running_mean_std_matches_numpy():
+    data = np.random.default_rng(0).normal(3.0, 2.0, (5, 100, 4)).astype(np.float32)
+    rms = RunningMeanStd.create((4,))
+    for chunk in data:
+        rms = rms.update(jp.asarray(chunk))
+    flat = data.reshape(-1, 4)
+    np.testing.assert_allclose(np.asarray(rms.mean), flat.mean(0), rtol=1e-3)
+    np.testing.assert_allclose(np.asarray(rms.var), flat.var(0), rtol=1e-3)
+
+
+def test_n_step_returns_hand_computed():
+    rewards = jp.array([[1.0], [2.0], [3.0], [4.0]])
+    terminal = jp.array([[0.0], [1.0], [0.0], [0.0]])
+    truncation = jp.array([[0.0], [0.0], [1.0], [0.0]])
+    bootstrap = jp.array([[0.0], [0.0], [10.0], [0.0]])
+    final = jp.array([20.0])
+    g = 0.5
+    returns = np.asarray(losses.n_step_returns(rewards, terminal, truncation, bootstrap, final, g))[:, 0]
+    # t=3: 4 + g*20; t=2: timeout -> 3 + g*10; t=1: terminal -> 2; t=0: 1 + g*2
+    np.testing.assert_allclose(returns, [1 + g * 2, 2, 3 + g * 10, 4 + g * 20])
+
+
+def test_n_step_transition_hand_computed():
+    from irm_nav.replay import n_step
+
+    n, envs = 3, 3
+    obs = jp.arange(n * envs, dtype=jp.float32).reshape(n, envs, 1)
+    window = Transition(
+        obs=obs,
+        action=jp.zeros((n, envs, ACT)),
+        reward=jp.array([[1.0, 1.0, 1.0], [2.0, 2.0, 2.0], [4.0, 4.0, 4.0]]),
+        intrinsic=jp.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+        next_obs=obs + 100.0,
+        terminal=jp.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]]),
+        discount=jp.full((n, envs), 0.5),
+        step_obs=obs + 100.0,
+    )
+    # env 0 runs on; env 1 crashes at its 2nd step; env 2 times out at its 1st step
+    done = jp.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    t = n_step(window, done, 0.5)
+    np.testing.assert_allclose(np.asarray(t.reward), [1 + 0.5 * 2 + 0.25 * 4, 1 + 0.5 * 2, 1])
+    np.testing.assert_allclose(np.asarray(t.intrinsic), [1 + 0.5 + 0.25, 0, 0])
+    np.testing.assert_allclose(np.asarray(t.discount), [0.125, 0.25, 0.5])
+    np.testing.assert_allclose(np.asarray(t.terminal), [0, 1, 0])  # the timeout bootstraps
+    np.testing.assert_allclose(np.asarray(t.next_obs)[:, 0], [106, 104, 102])  # obs reached where it stopped
+    np.testing.assert_allclose(np.asarray(t.step_obs)[:, 0], [100, 101, 102])  # one step after obs
+    np.testing.assert_allclose(np.asarray(t.obs)[:, 0], [0, 1, 2])

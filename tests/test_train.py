@@ -1,0 +1,177 @@
+"""The training step and loop: vmapped seeds, learning, resume, divergence, bad config."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+from jax import numpy as jp
+
+from irm_nav import logger, train
+from irm_nav.checkpoint import Checkpointer
+from irm_nav.config import ConfigError
+from irm_nav.evaluation import run_episodes, summarize
+
+TINY = dict(env="empty", total_env_steps=1_600, env_overrides=("max_steps=60",))
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"num_envs": 0}, "num_envs must be >= 1, got 0"),
+        ({"batch_size": 5000, "buffer_size": 1000}, "batch_size (5000) must not exceed buffer_size (1000)"),
+        ({"learning_rate": 0.1}, "unknown field 'learning_rate' for TrainConfig; valid fields: "),
+        ({"num_envs": "many"}, "num_envs must be an integer, got 'many'"),
+        ({"algo": "ppo"}, "algo='ppo' is not valid; choose one of: 'irm_td3', 'icm_td3', 'td3', 'ddpg', 'a3c'"),
+        ({"env": "moon"}, "unknown environment 'moon'; choose one of: static_maze, random_boxes, empty"),
+        ({"env_overrides": ("max_steps=soon",)}, "max_steps must be an integer, got 'soon'"),
+        ({"discount": 1.5}, "discount must be in (0, 1], got 1.5"),
+    ],
+)
+def test_bad_config_is_one_clear_line(overrides, message):
+    with pytest.raises(ConfigError) as error:
+        train.make_config("test", **overrides)
+    assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_command_line_errors_exit_before_compiling(capsys):
+    for argv, message in [
+        (["NUM_ENVS=0"], "num_envs must be >= 1, got 0"),
+        (["PRESET=huge"], "unknown preset 'huge'; choose one of: gpu, cpu, paper, test"),
+        (["--resum"], "unknown flag --resum"),
+        (["env.lidar_beams=lots"], "lidar_beams must be an integer, got 'lots'"),
+    ]:
+        with pytest.raises(SystemExit) as exit_info:
+            train.main(argv)
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err
+
+
+def test_help_lists_fields_with_defaults(capsys):
+    train.main(["--help"])
+    out = capsys.readouterr().out
+    for text in ("ENV=static_maze", "--resume", "num_envs", "4096", "intrinsic_weight", "tensorboard --logdir"):
+        assert text in out
+
+
+def final_params(state):
+    return state.learner.actor if hasattr(state, "learner") else state.params
+
+
+def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
+    # one compiled program runs three agents: seeds 0 and 1 at the default actor_lr, and
+    # seed 0 again at ten times that rate
+    trainer = train.make_train(train.make_config("test", **TINY, iterations_per_call=10))
+    base = train.hyper_from_config(trainer.config)
+    hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), base)._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2]))
+    key0, key1 = jax.random.split(jax.random.PRNGKey(0))
+    together, _ = jax.jit(jax.vmap(trainer.train))(jp.stack([key0, key1, key0]), hypers)
+    single = jax.jit(trainer.train)
+    for i, key in enumerate([key0, key1]):
+        alone, _ = single(key, base)
+        for a, b in zip(jax.tree.leaves(final_params(alone)), jax.tree.leaves(final_params(together))):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=2e-5, atol=2e-6)
+    first = lambda i: np.asarray(jax.tree.leaves(final_params(together))[0][i])
+    assert not np.allclose(first(0), first(1))  # the two seeds differ
+    assert not np.allclose(first(0), first(2))  # so do the two learning rates
+    np.testing.assert_allclose(np.asarray(together.learner.actor_opt.hyperparams["learning_rate"]), [1e-3, 1e-3, 1e-2])
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "icm_td3", "a3c"])
+def test_every_algorithm_trains(algo):
+    trainer = train.make_train(train.make_config("test", **TINY, algo=algo))
+    state, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(1))
+    steps_per_call = trainer.config.num_envs * trainer.config.iterations_per_call * (trainer.config.a3c_n_steps if algo == "a3c" else 1)
+    assert int(state.env_steps) == trainer.num_calls * steps_per_call
+    assert float(jp.sum(metrics["count/updates"])) > 0 and float(jp.sum(metrics["count/episodes"])) > 0
+    for key, value in metrics.items():
+        assert np.isfinite(np.asarray(value)).all(), key
+    assert train.find_nan(train.summarize_call(jax.tree.map(lambda x: x[-1], metrics)), state) is None
+
+
+# A tiny task: the empty arena with goals 1-2.5 m away and 100-step episodes.
+LEARN = dict(
+    env="empty", env_overrides=("goal_dist_max=2.5", "max_steps=100"), total_env_steps=16_000, num_envs=8,
+    updates_per_step=4, batch_size=128, hidden=(128, 128), learning_starts=1_000, expl_noise_decay_steps=8_000,
+    n_step=3, iterations_per_call=250, eval_episodes=200,
+)
+
+
+@pytest.fixture(scope="module")
+def random_policy_success():
+    trainer = train.make_train(train.make_config("test", **LEARN))
+
+    def random_policy(obs):
+        key = jax.random.fold_in(jax.random.PRNGKey(5), jp.sum(obs * 1e4).astype(jp.int32))
+        return jax.random.uniform(key, obs.shape[:-1] + (2,), minval=-1.0, maxval=1.0)
+
+    episodes = jax.jit(lambda: run_episodes(trainer.env, random_policy, jax.random.PRNGKey(trainer.config.eval_seed), 200))()
+    return summarize(jax.device_get(episodes))["success_rate"]
+
+
+@pytest.mark.parametrize("algo", ["td3", "irm_td3"])
+def test_short_training_beats_a_random_policy(algo, random_policy_success):
+    trainer = train.make_train(train.make_config("test", **LEARN, algo=algo))
+    state, _ = jax.jit(trainer.train)(jax.random.PRNGKey(0))
+    trained = summarize(jax.device_get(train.make_evaluate(trainer)(state)))
+    assert trained["success_rate"] > random_policy_success + 0.15, (trained, random_policy_success)
+
+
+def run_config(**overrides):
+    # updates start in the second call (learning_starts is one step past the first call)
+    return train.make_config("test", **TINY, checkpoint_every_s=0.0, eval_every_calls=0, learning_starts=801, **overrides)
+
+
+def read_final(run_dir, config):
+    trainer = train.make_train(config)
+    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(config.seed))
+    checkpointer = Checkpointer(run_dir)
+    step, state = checkpointer.latest_step(), checkpointer.restore(template)
+    checkpointer.close()
+    return step, state
+
+
+def test_resume_after_a_kill_continues_from_the_checkpoint(tmp_path, monkeypatch):
+    config = run_config()
+    full = train.run(config, out=tmp_path / "full", progress=False)
+
+    calls = {"n": 0}
+    original = logger.Logger.write
+
+    def dying_write(self, step, scalars):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt  # killed while logging the second call
+        original(self, step, scalars)
+
+    monkeypatch.setattr(logger.Logger, "write", dying_write)
+    with pytest.raises(KeyboardInterrupt):
+        train.run(config, out=tmp_path / "killed", progress=False)
+    monkeypatch.setattr(logger.Logger, "write", original)
+    run_dir = tmp_path / "killed" / train.run_name(config)
+    assert Checkpointer(run_dir).latest_step() == 1  # one interval lost at most
+    with pytest.raises(ConfigError, match="pass --resume"):
+        train.run(config, out=tmp_path / "killed", progress=False)
+    resumed = train.run(config, out=tmp_path / "killed", resume=True, progress=False)
+
+    assert resumed["env_steps"] == full["env_steps"] == config.total_env_steps
+    step_a, state_a = read_final(tmp_path / "full" / train.run_name(config), config)
+    step_b, state_b = read_final(run_dir, config)
+    assert step_a == step_b
+    for a, b in zip(jax.tree.leaves(final_params(state_a)), jax.tree.leaves(final_params(state_b))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # same seed, same result
+    rows = (run_dir / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + train.make_train(config).num_calls  # header + one row per call
+    assert json.loads((run_dir / "summary.json").read_text())["env_steps"] == config.total_env_steps
+
+
+def test_divergence_names_the_module_and_keeps_the_last_good_checkpoint(tmp_path):
+    # updates start in the second call; an absurd critic step size then blows the critic up
+    config = run_config(critic_lr=1e38)
+    with pytest.raises(train.TrainingDiverged, match="critic") as error:
+        train.run(config, out=tmp_path, progress=False)
+    assert "call 2" in str(error.value)
+    step, state = read_final(tmp_path / train.run_name(config), config)
+    assert step == 1
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.learner.critic))
