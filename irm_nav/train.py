@@ -48,7 +48,7 @@ class TrainConfig:
     env: str = "static_maze"
     env_overrides: tuple[str, ...] = ()  # "field=value" items for the environment (CLI: env.field=value)
     seed: int = 0
-    total_env_steps: int = 40_000_000  # all environments together
+    total_env_steps: int = 100_000_000  # all environments together
     num_envs: int = 4096
     # off-policy agents (ddpg, td3, icm_td3, irm_td3)
     batch_size: int = 4096
@@ -68,7 +68,9 @@ class TrainConfig:
     expl_noise_end: float = 0.1
     expl_noise_decay_steps: int = 20_000_000  # ... over this many env steps
     # intrinsic reward mechanism (icm_td3, irm_td3)
-    intrinsic_weight: float = 0.1  # r = r_ext + intrinsic_weight * r_int (r_int normalised)
+    intrinsic_weight: float = 1.0  # r = r_ext + intrinsic_weight * r_int; r_int (divided by the
+    # std of its discounted return) starts near 0.2 per step, as large as the dense external
+    # reward, and falls to about 0.005 as novelty wears off (measured on static_maze)
     intrinsic_lr: float = 3e-4
     icm_beta: float = 0.2  # ICM loss: (1 - beta) * inverse + beta * forward
     icm_eta: float = 0.01  # ICM reward scale (before normalisation)
