@@ -67,24 +67,16 @@ def coerce(name: str, value: Any, hint) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{name} must be a bool (true/false), got {value!r}")
         return value
-    if hint is int:
+    if hint in (int, float):
         if isinstance(value, str):
             try:
-                return int(value)
+                return hint(value)
             except ValueError:
                 pass
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{name} must be an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, str):
-            try:
-                return float(value)
-            except ValueError:
-                pass
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{name} must be a number, got {value!r}")
-        return float(value)
+        valid = isinstance(value, int) if hint is int else isinstance(value, (int, float))
+        if isinstance(value, bool) or not valid:
+            raise ConfigError(f"{name} must be {'an integer' if hint is int else 'a number'}, got {value!r}")
+        return hint(value)
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(f"{name} must be a string, got {value!r}")

@@ -15,8 +15,8 @@ from jax import numpy as jp
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
 
 
-def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, record_paths: bool = False) -> dict:
-    """Per-episode outcome, steps, path length, start-goal distance (and (T, N, 2) paths)."""
+def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int) -> dict:
+    """Per-episode outcome, steps, path length, start and goal positions and distance."""
     states = jax.vmap(env.reset)(jax.random.split(key, num_episodes))
     pos0 = jax.vmap(lambda d: env.base_pose(d)[0])(states.pipeline_state)
     goal = jax.vmap(env.goal_position)(states.pipeline_state)
@@ -30,12 +30,11 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, recor
         outcome = jp.where(ended, state.info["outcome"], outcome)
         steps = jp.where(ended, state.info["step_count"], steps)
         path = jp.where(ended, state.info["path_length"], path)
-        position = jax.vmap(lambda d: env.base_pose(d)[0])(state.pipeline_state)
-        return (state, active & ~ended, outcome, steps, path), (position if record_paths else None, active)
+        return (state, active & ~ended, outcome, steps, path), None
 
     init = (states, jp.ones(num_episodes, bool), zeros, zeros, jp.zeros(num_episodes))
-    (_, _, outcome, steps, path), (positions, active) = jax.lax.scan(body, init, None, length=env.config.max_steps)
-    out = {
+    (_, _, outcome, steps, path), _ = jax.lax.scan(body, init, None, length=env.config.max_steps)
+    return {
         "outcome": outcome,
         "steps": steps,
         "path_length": path,
@@ -43,10 +42,6 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, recor
         "goal": goal,
         "start_goal_distance": jp.linalg.norm(goal - pos0, axis=-1),
     }
-    if record_paths:
-        out["positions"] = positions
-        out["active"] = active
-    return out
 
 
 def summarize(episodes: dict) -> dict:
