@@ -104,7 +104,7 @@ class TrainConfig:
         require(self.policy_delay >= 1, f"policy_delay must be >= 1, got {self.policy_delay}")
         require(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
         require(self.a3c_n_steps >= 1, f"a3c_n_steps must be >= 1, got {self.a3c_n_steps}")
-        for name in ("actor_lr", "critic_lr", "intrinsic_lr", "a3c_lr", "tau"):
+        for name in ("actor_lr", "critic_lr", "intrinsic_lr", "a3c_lr"):
             require(0 < getattr(self, name) < math.inf, f"{name} must be > 0, got {getattr(self, name)}")
         require(0 < self.discount <= 1, f"discount must be in (0, 1], got {self.discount}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
@@ -113,7 +113,6 @@ class TrainConfig:
         require(0 <= self.target_success <= 1, f"target_success must be in [0, 1], got {self.target_success}")
         for item in self.env_overrides:
             require("=" in item, f"env override {item!r} must be field=value")
-        envs.default_config(self.env)  # the name is valid
         replace_checked(envs.default_config(self.env), **self.env_kwargs())
 
     def env_kwargs(self) -> dict:
