@@ -90,6 +90,14 @@ def test_every_algorithm_trains(algo):
     assert train.find_nan(train.summarize_call(jax.tree.map(lambda x: x[-1], metrics)), state) is None
 
 
+def test_updates_wait_until_the_buffer_holds_a_batch():
+    # 16 envs, 3-step transitions: the buffer gets its first 16 at iteration 3 and holds the
+    # 64 of a batch at iteration 6, so 50 iterations make 45 updating ones
+    trainer = train.make_train(train.make_config("test", **TINY, learning_starts=0, batch_size=64, n_step=3))
+    _, metrics = jax.jit(trainer.chunk)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    assert float(metrics["count/update_iterations"]) == 45
+
+
 # A tiny task: the empty arena with goals 1-2.5 m away and 100-step episodes.
 LEARN = dict(
     env="empty", env_overrides=("goal_dist_max=2.5", "max_steps=100"), total_env_steps=16_000, num_envs=8,

@@ -128,7 +128,7 @@ class OffPolicyAgent:
         )
 
         learner, intrinsic, update_metrics = jax.lax.cond(
-            env_steps >= max(cfg.learning_starts, cfg.batch_size),
+            (env_steps >= cfg.learning_starts) & self.buffer.can_sample(buffer),  # holds a batch
             lambda: self._updates(state.learner, intrinsic, buffer, h, k_sample, k_update),
             lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h)),
         )
