@@ -1,18 +1,22 @@
 """The 2D lidar: beams fanned in front of the robot, cast once per control step, min-pooled.
 
-`cast` is the one entry point that knows how rays meet geoms; everything else (beam
-layout, noise, pooling) is independent of it, so a faster caster can replace it alone.
+A caster, `(data, origin, directions) -> distances`, is the one piece that knows how rays
+meet geoms; beam layout, noise and pooling are independent of it. Two casters give the
+same answer: `batched` (irm_nav.raycast, the default) and `mjx` (vmapped `mjx.ray`, kept as
+the reference and as the oracle of the tests).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, Literal, NamedTuple, Sequence
 
 import jax
+import mujoco
 import numpy as np
 from jax import numpy as jp
 from mujoco import mjx
 
+from irm_nav import raycast
 from irm_nav.geometry import OBSTACLE_GROUPS
 
 # mjx.ray / mj_ray geom-group mask: the lidar sees obstacles only (not floor, robot, markers).
@@ -41,21 +45,34 @@ def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_st
     return LidarSpec(directions.astype(np.float32), bins, float(max_range), float(noise_std))
 
 
-def cast(model: mjx.Model, data: mjx.Data, origin: jp.ndarray, directions: jp.ndarray) -> jp.ndarray:
-    """Distance along each world-frame ray (B, 3) from `origin` to the nearest obstacle; inf if none.
-
-    Vmapped `mjx.ray` over the beams (the reference implementation).
-    """
-    ray = lambda d: mjx.ray(model, data, origin, d, LIDAR_GEOMGROUP)[0]
-    dist = jax.vmap(ray)(directions)
-    return jp.where(dist < 0.0, jp.inf, dist)
+Caster = Callable[[mjx.Data, jp.ndarray, jp.ndarray], jp.ndarray]
+LidarImpl = Literal["batched", "mjx"]
+LIDAR_IMPLS = ("batched", "mjx")
 
 
-def scan(spec: LidarSpec, model: mjx.Model, data: mjx.Data, site_id: int, rng: jax.Array) -> jp.ndarray:
+def make_caster(impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[int] = ()) -> Caster:
+    """A caster of unit world-frame rays (B, 3) from one origin (3,): distance to the nearest
+    obstacle in LIDAR_GEOMGROUP, not on an excluded body; inf where a ray hits nothing."""
+    if impl == "batched":
+        scene = raycast.make_scene(model, LIDAR_GEOMGROUP, bodyexclude)
+        return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions)
+    if impl == "mjx":
+        mjx_model = mjx.put_model(model)
+
+        def cast_mjx(data, origin, directions):
+            ray = lambda d: mjx.ray(mjx_model, data, origin, d, LIDAR_GEOMGROUP, bodyexclude=tuple(bodyexclude))[0]
+            dist = jax.vmap(ray)(directions)
+            return jp.where(dist < 0.0, jp.inf, dist)
+
+        return cast_mjx
+    raise ValueError(f"unknown lidar implementation {impl!r}; choose one of {', '.join(LIDAR_IMPLS)}")
+
+
+def scan(spec: LidarSpec, cast: Caster, data: mjx.Data, site_id: int, rng: jax.Array) -> jp.ndarray:
     """Per-beam ranges (B,) in metres from the lidar site: max_range where nothing is hit,
     Gaussian noise of `noise_std` on hits, clipped to [0, max_range]."""
     rotation = data.site_xmat[site_id].reshape(3, 3)
-    dist = cast(model, data, data.site_xpos[site_id], jp.asarray(spec.directions) @ rotation.T)
+    dist = cast(data, data.site_xpos[site_id], jp.asarray(spec.directions) @ rotation.T)
     hit = dist < spec.max_range
     if spec.noise_std > 0.0:
         dist = dist + spec.noise_std * jax.random.normal(rng, dist.shape)

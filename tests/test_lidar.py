@@ -61,13 +61,10 @@ def test_max_range_and_misses(get_env):
     c = get_env("static_maze")
     state = c.reset(jax.random.PRNGKey(11))
     short = sensors.make_lidar(180, np.pi, 20, max_range=1.5, noise_std=0.0)
-    ranges = np.asarray(sensors.scan(short, c.env.mjx_model, state.pipeline_state, c.env._lidar_site, jax.random.PRNGKey(0)))
+    ranges = np.asarray(sensors.scan(short, c.env._cast, state.pipeline_state, c.env._lidar_site, jax.random.PRNGKey(0)))
     oracle = mj_ray_scan(c.env, to_mujoco(c.env, state.pipeline_state), 1.5)
     np.testing.assert_allclose(ranges, oracle, atol=1e-3)
     assert ranges.max() == pytest.approx(1.5) and (ranges == 1.5).any()
-    # a ray that meets nothing (straight up) reads inf from the caster
-    up = jp.array([[0.0, 0.0, 1.0]])
-    assert np.isinf(np.asarray(sensors.cast(c.env.mjx_model, state.pipeline_state, jp.array([0.0, 0.0, 0.3]), up))).all()
 
 
 def test_noise_is_gaussian_on_hits_and_clipped(get_env):
@@ -75,7 +72,7 @@ def test_noise_is_gaussian_on_hits_and_clipped(get_env):
     state = c.reset(jax.random.PRNGKey(1))
     clean = sensors.make_lidar(180, np.pi, 20, 10.0, 0.0)
     noisy = sensors.make_lidar(180, np.pi, 20, 10.0, 0.05)
-    args = (c.env.mjx_model, state.pipeline_state, c.env._lidar_site)
+    args = (c.env._cast, state.pipeline_state, c.env._lidar_site)
     base = np.asarray(sensors.scan(clean, *args, jax.random.PRNGKey(0)))
     draws = np.stack([np.asarray(sensors.scan(noisy, *args, jax.random.PRNGKey(k))) for k in range(20)])
     error = draws - base

@@ -60,7 +60,7 @@ class NavConfig:
     lidar_fov_deg: float = 180.0
     lidar_max_range: float = 10.0  # m; beams that hit nothing read this
     lidar_noise_std: float = 0.0  # m, Gaussian noise on each beam that hits
-    lidar_impl: Literal["mjx"] = "mjx"  # ray caster: vmapped mjx.ray
+    lidar_impl: sensors.LidarImpl = "batched"  # ray caster: batched (irm_nav.raycast) or mjx (vmapped mjx.ray, the reference)
     n_bins: int = 20  # lidar sectors in the observation (min-pooled)
     normalize_obs: bool = False  # scale the observation to about [-1, 1] for networks
     max_steps: int = 300  # control steps before a timeout (a truncation, not a terminal)
@@ -142,6 +142,11 @@ class NavEnv(Env):
         )
         m = self.mj_model
         self._base = m.body("base").id
+        robot_bodies = np.flatnonzero(m.body_rootid == m.body_rootid[self._base])
+        try:
+            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=robot_bodies)
+        except ValueError as error:
+            raise ConfigError(f"scene {config.scene!r}: {error}") from error
         self._lidar_site = m.site("lidar").id
         self._goal_mocap = int(m.body_mocapid[m.body("goal").id])
         self._substeps = config.resolved_substeps()
@@ -249,7 +254,7 @@ class NavEnv(Env):
 
     def lidar_ranges(self, data: mjx.Data, rng: jax.Array) -> jp.ndarray:
         """Per-beam ranges (lidar_beams,) in metres."""
-        return sensors.scan(self.lidar, self.mjx_model, data, self._lidar_site, rng)
+        return sensors.scan(self.lidar, self._cast, data, self._lidar_site, rng)
 
     def lidar_origin(self, data: mjx.Data) -> tuple[jp.ndarray, jp.ndarray]:
         """World position of the lidar and its beam directions (lidar_beams, 3)."""

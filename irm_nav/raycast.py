@@ -1,0 +1,196 @@
+"""Batched ray casting: every beam against every lidar-visible geom in one broadcast.
+
+Vmapped `mjx.ray` maps each beam into the frame of every geom of the model (robot parts and
+floor included) and tests them one by one. Here the geoms a lidar can hit are chosen once,
+when the scene is built; each step maps the ray origin and directions into those geoms'
+frames once (poses of static geoms are constants), intersects all (geom, beam) pairs by
+broadcasting, and keeps the nearest hit per beam.
+
+Semantics follow MuJoCo's `mj_ray` (which `mjx.ray` also follows): a geom is visible if its
+group is in `geomgroup`, it is not on an excluded body, and its (material) alpha is not 0;
+hits at distance >= 0 count, so a ray starting inside a convex geom reports where it
+leaves; a plane is hit only from its front (+z) side and within its size (0 = infinite).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import mujoco
+import numpy as np
+from jax import numpy as jp
+
+_PLANE, _SPHERE, _CAPSULE, _ELLIPSOID, _BOX = (
+    int(t)
+    for t in (
+        mujoco.mjtGeom.mjGEOM_PLANE,
+        mujoco.mjtGeom.mjGEOM_SPHERE,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+        mujoco.mjtGeom.mjGEOM_BOX,
+    )
+)
+SUPPORTED = {_PLANE: "plane", _SPHERE: "sphere", _CAPSULE: "capsule", _ELLIPSOID: "ellipsoid", _BOX: "box"}
+
+
+class GeomSet(NamedTuple):
+    """Visible geoms of one type, static ones first (numpy, fixed when the scene is built)."""
+
+    kind: int
+    ids: np.ndarray  # (K,) geom ids
+    size: np.ndarray  # (K, 3) MuJoCo geom_size
+    static_pos: np.ndarray  # (S, 3) world poses of the first S geoms, which never move
+    static_mat: np.ndarray  # (S, 3, 3)
+
+
+class RayScene(NamedTuple):
+    sets: tuple[GeomSet, ...]
+
+    @property
+    def num_geoms(self) -> int:
+        return sum(len(s.ids) for s in self.sets)
+
+
+def visible_geoms(model: mujoco.MjModel, geomgroup: Sequence[int], bodyexclude: Sequence[int] = ()) -> np.ndarray:
+    """Ids of the geoms `mj_ray` would test with this group mask and excluded bodies."""
+    if len(geomgroup) != mujoco.mjNGROUP:
+        raise ValueError(f"geomgroup needs one flag per geom group ({mujoco.mjNGROUP}), got {len(geomgroup)}")
+    group_ok = np.asarray(geomgroup, bool)[np.clip(model.geom_group, 0, mujoco.mjNGROUP - 1)]
+    matid = model.geom_matid
+    material_alpha = model.mat_rgba[np.maximum(matid, 0), 3] if model.nmat else np.ones(model.ngeom)
+    alpha = np.where(matid >= 0, material_alpha, model.geom_rgba[:, 3])
+    keep = group_ok & (alpha != 0) & ~np.isin(model.geom_bodyid, list(bodyexclude))
+    return np.flatnonzero(keep)
+
+
+def make_scene(model: mujoco.MjModel, geomgroup: Sequence[int], bodyexclude: Sequence[int] = ()) -> RayScene:
+    """Groups the visible geoms by type and records the poses of those that never move
+    (welded to the world, not mocap)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    ids = visible_geoms(model, geomgroup, bodyexclude)
+    for g in ids:
+        if int(model.geom_type[g]) not in SUPPORTED:
+            name = model.geom(g).name or f"geom {g}"
+            kind = mujoco.mjtGeom(int(model.geom_type[g])).name.removeprefix("mjGEOM_").lower()
+            raise ValueError(
+                f"lidar-visible geom {name!r} is a {kind}; the batched lidar supports {', '.join(SUPPORTED.values())}"
+                " (put it in another geom group, or use lidar_impl=mjx)"
+            )
+    static = model.body_weldid[model.geom_bodyid] == 0
+    sets = []
+    for kind in SUPPORTED:
+        of_kind = ids[model.geom_type[ids] == kind]
+        if not len(of_kind):
+            continue
+        of_kind = np.concatenate([of_kind[static[of_kind]], of_kind[~static[of_kind]]])
+        fixed = of_kind[static[of_kind]]
+        sets.append(
+            GeomSet(
+                kind,
+                of_kind,
+                model.geom_size[of_kind].astype(np.float32),
+                data.geom_xpos[fixed].astype(np.float32),
+                data.geom_xmat[fixed].reshape(-1, 3, 3).astype(np.float32),
+            )
+        )
+    return RayScene(tuple(sets))
+
+
+def cast(scene: RayScene, geom_xpos: jp.ndarray, geom_xmat: jp.ndarray, origin: jp.ndarray, directions: jp.ndarray) -> jp.ndarray:
+    """Distance (B,) along each unit world-frame ray (B, 3) from `origin` (3,) to the nearest
+    visible geom; inf where a ray hits nothing. `geom_xpos` / `geom_xmat` are mjx.Data's,
+    read only for geoms that move."""
+    nearest = jp.full(directions.shape[:-1], jp.inf, directions.dtype)
+    for s in scene.sets:
+        moving = s.ids[len(s.static_pos) :]
+        pos = jp.concatenate([jp.asarray(s.static_pos), geom_xpos[moving]])
+        mat = jp.concatenate([jp.asarray(s.static_mat), geom_xmat[moving].reshape(-1, 3, 3)])
+        offset = jp.einsum("kji,kj->ki", mat, origin - pos)  # (K, 3): K small products
+        pnt = tuple(offset[:, i, None] for i in range(3))  # (K, 1) each
+        # x_i = sum_j mat[j, i] d_j written out, so that XLA fuses the whole (K, B) computation
+        # into the final min and never stores a (K, B, 3) array
+        vec = tuple(sum(mat[:, j, i, None] * directions[None, :, j] for j in range(3)) for i in range(3))  # (K, B) each
+        size = tuple(jp.asarray(s.size[:, i, None]) for i in range(3))
+        nearest = jp.minimum(nearest, jp.min(_INTERSECT[s.kind](size, pnt, vec), axis=0))
+    return nearest
+
+
+# Each takes the geom's size, the ray origin and the ray directions in the geom's frame as
+# (x, y, z) component tuples, of shapes (K, 1), (K, 1) and (K, B), and returns (K, B)
+# distances, inf for a miss.
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _box(size, pnt, vec):
+    # slabs: an axis the ray runs parallel to either holds the whole ray or none of it
+    near, far = -jp.inf, jp.inf
+    for h, p, v in zip(size, pnt, vec):
+        parallel = v == 0.0
+        inv = 1.0 / jp.where(parallel, 1.0, v)
+        t1, t2 = (-h - p) * inv, (h - p) * inv
+        within = jp.abs(p) <= h
+        near = jp.maximum(near, jp.where(parallel, jp.where(within, -jp.inf, jp.inf), jp.minimum(t1, t2)))
+        far = jp.minimum(far, jp.where(parallel, jp.where(within, jp.inf, -jp.inf), jp.maximum(t1, t2)))
+    t = jp.where(near >= 0.0, near, far)
+    return jp.where((near <= far) & (t >= 0.0), t, jp.inf)
+
+
+def _unit_sphere(pnt, vec):
+    """Both roots (t0 <= t1) of |pnt + t vec| = 1, inf where the line misses. Solved about the
+    point of closest approach, which keeps float32 accurate for far, small targets."""
+    a = _dot(vec, vec)
+    safe_a = jp.where(a > 0.0, a, 1.0)
+    t_mid = -_dot(pnt, vec) / safe_a
+    closest = tuple(p + t_mid * v for p, v in zip(pnt, vec))
+    h2 = (1.0 - _dot(closest, closest)) / safe_a
+    miss = (h2 < 0.0) | (a <= 0.0)
+    half = jp.sqrt(jp.maximum(h2, 0.0))
+    return jp.where(miss, jp.inf, t_mid - half), jp.where(miss, jp.inf, t_mid + half)
+
+
+def _first_ahead(t0, t1):
+    return jp.where(t0 >= 0.0, t0, jp.where(t1 >= 0.0, t1, jp.inf))
+
+
+def _scaled(x, scale):
+    return tuple(c / s for c, s in zip(x, scale))
+
+
+def _ellipsoid(size, pnt, vec):
+    return _first_ahead(*_unit_sphere(_scaled(pnt, size), _scaled(vec, size)))
+
+
+def _sphere(size, pnt, vec):
+    r = (size[0],) * 3
+    return _first_ahead(*_unit_sphere(_scaled(pnt, r), _scaled(vec, r)))
+
+
+def _capsule(size, pnt, vec):
+    radius, half_length = size[0], size[1]
+    r = (radius,) * 3
+    flat = lambda x: (x[0], x[1], jp.zeros_like(x[2]))
+    z = lambda t: pnt[2] + t * vec[2]
+    best = jp.inf
+    for t in _unit_sphere(_scaled(flat(pnt), r), _scaled(flat(vec), r)):  # the infinite cylinder
+        best = jp.minimum(best, jp.where((t >= 0.0) & (jp.abs(z(t)) <= half_length), t, jp.inf))
+    for sign in (1.0, -1.0):  # hemispherical caps at z = +-half_length
+        centred = (pnt[0], pnt[1], pnt[2] - sign * half_length)
+        for t in _unit_sphere(_scaled(centred, r), _scaled(vec, r)):
+            best = jp.where((t >= 0.0) & (sign * z(t) >= half_length) & (t < best), t, best)
+    return best
+
+
+def _plane(size, pnt, vec):
+    facing = vec[2] < 0.0  # only the front (+z) face is seen
+    t = -pnt[2] / jp.where(facing, vec[2], -1.0)
+    inside = facing & (t >= 0.0)
+    for h, p, v in zip(size[:2], pnt[:2], vec[:2]):
+        inside &= (h <= 0.0) | (jp.abs(p + t * v) <= h)
+    return jp.where(inside, t, jp.inf)
+
+
+_INTERSECT = {_PLANE: _plane, _SPHERE: _sphere, _CAPSULE: _capsule, _ELLIPSOID: _ellipsoid, _BOX: _box}
