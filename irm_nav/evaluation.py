@@ -1,27 +1,62 @@
-"""Evaluation episodes: the deterministic policy on start/goal pairs from a held-out seed.
+"""Evaluation episodes and their figures.
 
 `run_episodes` plays `num_episodes` episodes at once (vmapped), each until its first end
-(goal, collision or the step limit), and returns per-episode arrays.
+(goal, collision or the step limit), and returns per-episode arrays. `summarize` turns them
+into the paper's test figures, each with a 95 % interval (`irm_nav.stats`): Wilson for
+rates, Student t for means over episodes; NaN where a figure is undefined (no successes:
+no ASS). Given the shortest path of each start/goal pair (`shortest_success_paths`) it adds
+SPL, success weighted by path length (Anderson et al. 2018, "On evaluation of embodied
+navigation agents"): the mean over episodes of S_i * l_i / max(p_i, l_i), with S_i success,
+p_i the path driven and l_i the shortest collision-free path that reaches the goal.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import jax
 import numpy as np
 from jax import numpy as jp
 
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
+from irm_nav.geodesic import FreeSpaceGrid
+from irm_nav.stats import mean_or_nan, t_interval, wilson_interval
 
 
-def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int) -> dict:
-    """Per-episode outcome, steps, path length, start and goal positions and distance."""
+class Metric(NamedTuple):
+    key: str  # in `summarize`'s dict, with its interval under key + "_ci"
+    label: str
+    interval: str  # how the interval is computed
+    count: str | None = None  # a rate's count of episodes
+
+
+METRICS = (
+    Metric("success_rate", "success rate (SR)", "Wilson", "successes"),
+    Metric("collision_rate", "collision rate (CR)", "Wilson", "collisions"),
+    Metric("timeout_rate", "timeouts (rate)", "Wilson", "timeouts"),
+    Metric("ass", "average steps of successes (ASS)", "t"),
+    Metric("cs", "average steps of collisions (CS)", "t"),
+    Metric("path_length", "mean path length (m)", "t"),
+    Metric("spl", "SPL", "t"),
+)
+
+
+def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, trace: int = 0) -> dict:
+    """Per-episode outcome, steps, path length, start and goal positions and distance.
+
+    With `trace` > 0 also `trace_position` (trace, max_steps + 1, 2) and `trace_qpos`
+    (trace, max_steps + 1, nq): the base position and qpos of the first `trace` episodes
+    from their start on, meaningful up to each one's `steps` (the env is not reset after an
+    episode's end, only no longer counted)."""
     states = jax.vmap(env.reset)(jax.random.split(key, num_episodes))
     pos0 = jax.vmap(lambda d: env.base_pose(d)[0])(states.pipeline_state)
     goal = jax.vmap(env.goal_position)(states.pipeline_state)
     zeros = jp.zeros(num_episodes, jp.int32)
     step = jax.vmap(env.step)
+
+    def traced(state):
+        data = jax.tree.map(lambda x: x[:trace], state.pipeline_state)
+        return jax.vmap(lambda d: env.base_pose(d)[0])(data), data.qpos
 
     def body(carry, _):
         state, active, outcome, steps, path = carry
@@ -30,11 +65,11 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int) -> di
         outcome = jp.where(ended, state.info["outcome"], outcome)
         steps = jp.where(ended, state.info["step_count"], steps)
         path = jp.where(ended, state.info["path_length"], path)
-        return (state, active & ~ended, outcome, steps, path), None
+        return (state, active & ~ended, outcome, steps, path), traced(state) if trace else None
 
     init = (states, jp.ones(num_episodes, bool), zeros, zeros, jp.zeros(num_episodes))
-    (_, _, outcome, steps, path), _ = jax.lax.scan(body, init, None, length=env.config.max_steps)
-    return {
+    (_, _, outcome, steps, path), trail = jax.lax.scan(body, init, None, length=env.config.max_steps)
+    out = {
         "outcome": outcome,
         "steps": steps,
         "path_length": path,
@@ -42,20 +77,72 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int) -> di
         "goal": goal,
         "start_goal_distance": jp.linalg.norm(goal - pos0, axis=-1),
     }
+    if trace:
+        for name, first, rest in zip(("trace_position", "trace_qpos"), traced(states), trail):
+            out[name] = jp.swapaxes(jp.concatenate([first[None], rest]), 0, 1)
+    return out
 
 
-def summarize(episodes: dict) -> dict:
-    """SR, CR, timeouts, ASS (mean steps of successes), CS (mean steps of collisions)."""
+def episode_starts(env, key: jax.Array, count: int):
+    """The reset states (`mjx.Data`, batched) of the first `count` episodes that
+    `run_episodes(env, _, key, n)` plays, for any n >= count: JAX's default (partitionable)
+    threefry makes `split(key, count)` the first `count` keys of `split(key, n)`."""
+    return jax.jit(jax.vmap(env.reset))(jax.random.split(key, count)).pipeline_state
+
+
+def shortest_success_paths(env, episodes: dict, grid: FreeSpaceGrid | None = None) -> np.ndarray:
+    """l_i of SPL for each episode: the shortest collision-free path (`irm_nav.geodesic`)
+    from its start into the goal disc, i.e. to the goal less `goal_radius`, since an episode
+    succeeds on entering the disc. NaN for pairs the grid finds no path between."""
+    grid = grid or FreeSpaceGrid(env)
+    to_goal = grid.shortest_paths(np.asarray(episodes["start"]), np.asarray(episodes["goal"]))
+    return np.maximum(to_goal - env.config.goal_radius, 0.0)
+
+
+def spl_terms(success: np.ndarray, path_length: np.ndarray, shortest: np.ndarray) -> np.ndarray:
+    """S_i * l_i / max(p_i, l_i) per episode; NaN where l_i is undefined."""
+    ratio = shortest / np.maximum(np.maximum(path_length, shortest), 1e-9)
+    return np.where(np.isfinite(shortest), np.where(success, ratio, 0.0), np.nan)
+
+
+def summarize(episodes: dict, shortest: np.ndarray | None = None) -> dict:
+    """The figures of `METRICS` with their intervals (`<key>_ci`), and the counts behind them.
+
+    Rates and counts are over all episodes; ASS and CS over the successes and collisions;
+    path length is each episode's odometer at its end. SPL only with `shortest` (l_i per
+    episode), averaged over the `spl_episodes` episodes whose l_i is defined."""
     outcome = np.asarray(episodes["outcome"])
     steps = np.asarray(episodes["steps"])
+    path = np.asarray(episodes["path_length"], dtype=float)
     n = len(outcome)
-    mean_or_nan = lambda x: float(np.mean(x)) if len(x) else float("nan")
-    return {
-        "episodes": n,
-        "success_rate": float(np.mean(outcome == GOAL)),
-        "collision_rate": float(np.mean(outcome == COLLISION)),
-        "timeouts": int(np.sum(outcome == TIMEOUT)),
-        "timeout_rate": float(np.mean(outcome == TIMEOUT)),
-        "ass": mean_or_nan(steps[outcome == GOAL]),
-        "cs": mean_or_nan(steps[outcome == COLLISION]),
-    }
+    counts = {"successes": GOAL, "collisions": COLLISION, "timeouts": TIMEOUT}
+    out = {"episodes": n, **{name: int(np.sum(outcome == code)) for name, code in counts.items()}}
+    for metric in METRICS[:3]:
+        out[metric.key] = out[metric.count] / n if n else float("nan")
+        out[f"{metric.key}_ci"] = wilson_interval(out[metric.count], n)
+    samples = {"ass": steps[outcome == GOAL], "cs": steps[outcome == COLLISION], "path_length": path}
+    if shortest is not None:
+        terms = spl_terms(outcome == GOAL, path, np.asarray(shortest, dtype=float))
+        samples["spl"] = terms
+        out["spl_episodes"] = int(np.sum(np.isfinite(terms)))
+    for key, values in samples.items():
+        out[key] = mean_or_nan(values)
+        out[f"{key}_ci"] = t_interval(values)
+    return out
+
+
+def format_table(summary: dict) -> str:
+    """The figures of one summary as an aligned text table (value, 95 % interval, its kind)."""
+    lines = [f"{'metric':<34} {'value':>9}   95 % interval"]
+    for metric in METRICS:
+        if metric.key not in summary:
+            continue
+        value, (lo, hi) = summary[metric.key], summary[f"{metric.key}_ci"]
+        if metric.count:
+            text = f"{100 * value:8.1f}%   [{100 * lo:.1f}, {100 * hi:.1f}] % ({metric.interval}); {summary[metric.count]} of {summary['episodes']}"
+        else:
+            text = f"{value:9.2f}   [{lo:.2f}, {hi:.2f}] ({metric.interval})"
+        lines.append(f"{metric.label:<34} {text}")
+    if "spl_episodes" in summary:
+        lines.append(f"{'SPL averaged over':<34} {summary['spl_episodes']:>9}   episodes whose pair has a path")
+    return "\n".join(lines)

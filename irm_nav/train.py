@@ -19,7 +19,6 @@ Outline
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -29,7 +28,7 @@ from typing import Literal, NamedTuple
 import jax
 from jax import numpy as jp
 
-from irm_nav import envs
+from irm_nav import envs, records
 from irm_nav.agents import ALGORITHMS, make_agent
 from irm_nav.agents.common import Hyper
 from irm_nav.checkpoint import Checkpointer, load_config, save_config
@@ -276,12 +275,13 @@ def config_from_json(data: dict) -> TrainConfig:
     return replace_checked(TrainConfig(), **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k in fields})
 
 
-def make_evaluate(trainer: Trainer):
+def make_evaluate(trainer: Trainer, trace: int = 0):
     """A jitted (state) -> per-episode arrays: the deterministic policy on the held-out
-    start/goal pairs drawn from `eval_seed` (the same pairs at every evaluation)."""
+    start/goal pairs drawn from `eval_seed` (the same pairs at every evaluation); `trace`
+    also records the path of the first episodes (`run_episodes`)."""
     cfg = trainer.config
     key = jax.random.PRNGKey(cfg.eval_seed)
-    return jax.jit(lambda state: run_episodes(trainer.env, trainer.agent.policy(state), key, cfg.eval_episodes))
+    return jax.jit(lambda state: run_episodes(trainer.env, trainer.agent.policy(state), key, cfg.eval_episodes, trace))
 
 
 def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, resume: bool = False, progress: bool = True) -> dict:
@@ -356,9 +356,9 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         "wall_s": time.perf_counter() - t_start,
         "time_to_target_s": reached_target_s,
         "eval": eval_summary,
-        "device": f"{jax.devices()[0].platform}:{getattr(jax.devices()[0], 'device_kind', '')}",
+        "device": records.device(),
     }
-    (run_dir / "summary.json").write_text(json.dumps(result, indent=1))
+    records.write_json(run_dir / "summary.json", result)
     print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s; held-out success {eval_summary['success_rate']:.3f} "
           f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes); logs in {run_dir}")
     return result

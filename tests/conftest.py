@@ -13,7 +13,7 @@ import pytest
 from jax import numpy as jp
 from mujoco import mjx
 
-from irm_nav import envs
+from irm_nav import envs, train
 
 # Identical programs built by different tests (each training run rebuilds its step) compile once.
 jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp(prefix="irm_nav_jax_cache_"))
@@ -57,3 +57,13 @@ def to_mujoco(env: envs.NavEnv, data) -> mujoco.MjData:
     d.mocap_quat[:] = np.asarray(data.mocap_quat)
     mujoco.mj_forward(env.mj_model, d)
     return d
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """(run folder, config) of a td3 run of one call on the empty arena, checkpointed as
+    `python -m irm_nav.train` leaves it: for the evaluation and render tools."""
+    config = train.make_config("test", env="empty", algo="td3", total_env_steps=800, eval_episodes=16, env_overrides=("max_steps=40",))
+    out = tmp_path_factory.mktemp("runs")
+    train.run(config, out=out, progress=False)
+    return out / train.run_name(config), config

@@ -1,0 +1,114 @@
+"""Shortest collision-free path lengths between points of a scene, for SPL.
+
+In a maze the shortest path is not the straight line, so it is searched on a grid of the
+free space of the robot's centre:
+
+- cells of `resolution` (default 0.05 m, the spacing of the env's safe start grid) tile the
+  arena; a cell is free if its centre keeps `clearance` from every static obstacle
+  (`NavEnv.static_clearance`). The default clearance is half the footprint's width
+  (0.19 m), the narrowest gap the robot passes driving straight. It ignores the room a turn
+  needs, so lengths are lower bounds and SPL, which grows with them, errs low.
+- each cell links to its 16 neighbours (straight, diagonal and knight moves), a move only
+  if every cell its segment crosses is free; scipy's Dijkstra from each goal cell gives the
+  lengths. A 16-neighbour path is at most 2.7 % longer than the line it stands for (8
+  neighbours: 8.2 %), and where the straight segment between the two points keeps the
+  clearance its exact length is used instead.
+- only static obstacles count: the boxes `random_boxes` re-places every episode are
+  ignored (lower bounds again).
+- a pair with no path (a point sealed off at this clearance or resolution, or in an
+  occupied cell) gets NaN; SPL leaves such episodes out and reports how many it kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from jax import numpy as jp
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from irm_nav import robot
+
+# The 8 moves of the 16-neighbourhood up to reversal, each with the cells its segment
+# crosses (relative to the cell it starts from), which must be free too.
+_MOVES = (
+    ((1, 0), ()),
+    ((0, 1), ()),
+    ((1, 1), ((1, 0), (0, 1))),
+    ((1, -1), ((1, 0), (0, -1))),
+    ((1, 2), ((0, 1), (1, 1))),
+    ((2, 1), ((1, 0), (1, 1))),
+    ((1, -2), ((0, -1), (1, -1))),
+    ((2, -1), ((1, 0), (1, -1))),
+)
+_SOURCES_PER_CALL = 128  # Dijkstra sources per call: bounds its (sources, cells) output
+
+
+class FreeSpaceGrid:
+    def __init__(self, env, resolution: float = 0.05, clearance: float | None = None):
+        self.env = env
+        self.resolution = resolution
+        self.clearance = float(robot.FOOTPRINT_HALF[1]) if clearance is None else clearance
+        self.lo = np.asarray(env.arena_lo, np.float64)
+        self.shape = tuple(int(n) for n in np.ceil((np.asarray(env.arena_hi) - self.lo) / resolution))
+        centres = self.lo + (np.stack(np.meshgrid(*(np.arange(n) for n in self.shape), indexing="ij"), -1) + 0.5) * resolution
+        self.free = self._keeps_clearance(centres)
+        self.graph = self._graph()
+
+    def shortest_paths(self, starts, goals) -> np.ndarray:
+        """Lengths (m) of the shortest collision-free paths from starts[i] to goals[i] (N, 2)."""
+        starts, goals = np.asarray(starts, np.float64), np.asarray(goals, np.float64)
+        lengths = np.full(len(starts), np.nan)
+        start_cells, goal_cells = self._cell(starts), self._cell(goals)
+        usable = (start_cells >= 0) & (goal_cells >= 0)
+        sources, which = np.unique(goal_cells[usable], return_inverse=True)
+        found = np.empty(usable.sum())
+        for first in range(0, len(sources), _SOURCES_PER_CALL):
+            block = sources[first : first + _SOURCES_PER_CALL]
+            distances = dijkstra(self.graph, directed=False, indices=block)
+            rows = (which >= first) & (which < first + len(block))
+            found[rows] = distances[which[rows] - first, start_cells[usable][rows]]
+        lengths[usable] = np.where(np.isfinite(found), found, np.nan)
+        straight = np.linalg.norm(goals - starts, axis=-1)
+        lengths = np.where(self._segment_free(starts, goals), straight, np.maximum(lengths, straight))
+        return lengths
+
+    def _keeps_clearance(self, points: np.ndarray) -> np.ndarray:
+        clearance = np.asarray(self.env.static_clearance(jp.asarray(points, jp.float32)))
+        return clearance >= self.clearance
+
+    def _cell(self, points: np.ndarray) -> np.ndarray:
+        """Flat index of each point's cell; -1 outside the arena or in an occupied cell."""
+        index = np.floor((points - self.lo) / self.resolution).astype(int)
+        inside = np.all((index >= 0) & (index < self.shape), axis=-1)
+        index = np.clip(index, 0, np.array(self.shape) - 1)
+        ok = inside & self.free[index[:, 0], index[:, 1]]
+        return np.where(ok, np.ravel_multi_index(index.T, self.shape), -1)
+
+    def _graph(self):
+        ids = np.arange(self.free.size).reshape(self.shape)
+        rows, cols, weights = [], [], []
+        for (di, dj), crossed in _MOVES:
+            ok = self.free & _shifted(self.free, di, dj)
+            for ci, cj in crossed:
+                ok &= _shifted(self.free, ci, cj)
+            src = ids[ok]
+            rows.append(src)
+            cols.append(src + di * self.shape[1] + dj)
+            weights.append(np.full(len(src), np.hypot(di, dj) * self.resolution))
+        n = self.free.size
+        return coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+
+    def _segment_free(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Whether the straight segment of each pair keeps the clearance (sampled every half cell)."""
+        samples = int(np.ceil(np.max(np.linalg.norm(goals - starts, axis=-1), initial=0.0) / (0.5 * self.resolution))) + 1
+        t = np.linspace(0.0, 1.0, samples)[None, :, None]
+        points = starts[:, None] + t * (goals - starts)[:, None]
+        return self._keeps_clearance(points).all(axis=-1)
+
+
+def _shifted(mask: np.ndarray, di: int, dj: int) -> np.ndarray:
+    """out[i, j] = mask[i + di, j + dj], False beyond the edges."""
+    out = np.zeros_like(mask)
+    h, w = mask.shape
+    out[max(0, -di) : h - max(0, di), max(0, -dj) : w - max(0, dj)] = mask[max(0, di) : h - max(0, -di), max(0, dj) : w - max(0, -dj)]
+    return out
