@@ -6,8 +6,11 @@ ENV ?= static_maze
 # Training options passed through when set (see `python -m irm_nav.train --help`).
 TRAIN_VARS := ENV ALGO SEED STEPS NUM_ENVS PRESET OUT
 TRAIN_ARGS := $(foreach v,$(TRAIN_VARS),$(if $($(v)),$(v)=$($(v)))) $(ARGS)
+# `make evaluate RUN=runs/<run>` and `make render RUN=...` (ENV is left out: it has a
+# default here, and evaluate would take it as the env the run must have been trained on).
+RUN_ARGS := $(if $(RUN),RUN=$(RUN)) $(if $(ALGO),ALGO=$(ALGO)) $(ARGS)
 
-.PHONY: install test train bench scenes clean
+.PHONY: install test train evaluate sweep render bench scenes clean
 
 install: $(VENV)/.installed
 
@@ -22,6 +25,16 @@ test: install
 
 train: install
 	$(PY) -m irm_nav.train $(TRAIN_ARGS)
+
+evaluate: install
+	$(PY) -m experiments.evaluate $(RUN_ARGS)
+
+# `make sweep ARGS=--quick` for the CPU smoke run; see `python -m experiments.sweep --help`.
+sweep: install
+	$(PY) -m experiments.sweep $(ARGS)
+
+render: install
+	$(PY) -m experiments.render $(RUN_ARGS)
 
 bench: install
 	$(PY) -m experiments.bench $(ARGS)

@@ -1,0 +1,369 @@
+"""Trains and evaluates a grid: methods x seeds x scenes x reward modes x fields given as lists.
+
+    python -m experiments.sweep [--quick] [NAME=table1] [METHODS=ddpg,a3c,td3,icm_td3,irm_td3]
+        [SEEDS=5] [SCENES=static_maze] [REWARDS=dense,sparse] [OUT=results] [TRACE=3]
+        [BOOTSTRAP=10000] [BUDGET_S=0] [STEPS=n] [NUM_ENVS=n] [EPISODES=n]
+        [field=value ...] [field='v1|v2' ...] [env.field=value ...] [--help]
+
+Any training field (`python -m irm_nav.train --help`) or environment field (env.<field>) is
+set for every run; several values separated by | (quote them in the shell) make it an axis
+of the grid. STEPS, NUM_ENVS and EPISODES stand for total_env_steps (per seed), num_envs
+(per seed) and eval_episodes; `seed` offsets the seeds (seed, seed + 1, ...).
+
+Cells and programs. A cell is one method x scene x reward mode x list values, with all its
+seeds. The seeds of a cell, and cells that differ only in continuous hyperparameters (the
+`Hyper` fields: learning rates, discount, tau, noises, intrinsic weights), train in ONE
+compiled program: `jax.vmap(trainer.chunk)` called once per logging interval, so progress
+and throughput are reported per call. Seed s starts from PRNGKey(s), so it trains what
+`python -m irm_nav.train SEED=s` trains (vmapped runs equal separate ones: tests/test_train.py).
+Methods, scenes, reward modes and shape-changing fields are separate programs, run one
+after another. After training, each program's runs play the test protocol of
+`experiments.evaluate` (eval_episodes on the eval_seed pairs, deterministic policy, vmapped
+over runs and episodes) and each cell is saved atomically to results/<NAME>/cells/<cell>.json.
+
+Resume. A rerun of the same command skips the cells already saved (a program whose cells
+are all saved is not compiled) and redoes an unfinished program from its start. BUDGET_S
+starts no program once that many seconds have passed since the sweep started, writes the
+outputs of the cells done and exits with code 3: for machines that cut a command off after
+a time limit, rerun the same command until it exits with 0. A cell saved with other
+settings than the command's is an error (choose another NAME).
+
+Outputs in results/<NAME>/ (experiments/sweep_report.py): table1.md, table1.csv,
+fig5_steps_hist.png, fig6_timeouts.png, learning_curves.png, trajectories.png and
+summary.json, written at the end of every invocation from all the cells saved so far.
+
+Sizing. The default is meant for one H100: the `gpu` preset with 1,024 environments per
+seed, batch 1,024 (the preset's 2 replayed samples per new transition), a 1M-transition
+buffer and 12M env steps per seed, exploration noise decaying over the first 6M. Why: the
+single-seed `gpu` run (4,096 envs) stepped 0.73 M env-steps/s and reached 92.5 % held-out
+success after 56M steps and 27k updates. Five seeds of 1,024 envs step 5,120 envs and
+sample 5 x 2 batches of 1,024 per iteration, about 1.25 times one 4,096-env iteration, so
+about 0.6 M env-steps/s in all is expected (an estimate: no GPU sweep has run yet). 12M steps
+x 5 seeds then take about 100 s per cell, plus about 50 s of compiling and testing, and the
+10 cells of 5 methods x {dense, sparse} on static_maze about 25 minutes. Each seed gets 23k
+updates of batch 1,024, as many updates as the 92.5 % run, on 5x fewer env steps.
+`--quick` is a smoke run of the whole pipeline in under 10 minutes on a 2-core CPU: the
+5 methods on static_maze with the dense reward only, the `test` preset's tiny networks, 2
+seeds, 3,200 env steps per seed (a3c: one call of 4,000), 100 test episodes. Compiling
+takes most of it (about 40 s per program on an idle 2-core CPU), so REWARDS=dense,sparse
+doubles it. Its files say SMOKE RUN: its numbers measure nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import re
+import sys
+import time
+import typing
+from operator import itemgetter
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import numpy as np
+from jax import numpy as jp
+
+from irm_nav import envs, records, train
+from irm_nav.agents.common import Hyper
+from irm_nav.config import ConfigError, parse_key_values, replace_checked, require
+from irm_nav.evaluation import shortest_success_paths, summarize
+from irm_nav.geodesic import FreeSpaceGrid
+
+METHODS = ("ddpg", "a3c", "td3", "icm_td3", "irm_td3")
+RewardMode = typing.get_type_hints(envs.NavConfig)["reward_mode"]  # the env's choices
+# The GPU sweep's runs: see "Sizing" above.
+GPU_SIZING = dict(
+    num_envs=1024, batch_size=1024, buffer_size=1_000_000, total_env_steps=12_000_000, learning_starts=100_000, expl_noise_decay_steps=6_000_000
+)
+# --quick: the test preset's networks and 4 calls of 50 iterations of 16 envs.
+QUICK_SIZING = dict(total_env_steps=3_200, eval_episodes=100)
+QUICK = dict(name="quick", seeds=2, reward_modes=("dense",), bootstrap_reps=2_000)
+INCOMPLETE = 3  # exit code while cells are left
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    name: str = "table1"  # results go to <out>/<name>/
+    methods: tuple[train.Algo, ...] = METHODS  # in the paper's Table 1 order
+    seeds: int = 5  # seeds seed, seed + 1, ... (the `seed` training field, 0 unless set)
+    scenes: tuple[str, ...] = ("static_maze",)
+    reward_modes: tuple[RewardMode, ...] = ("dense", "sparse")
+    out: str = "results"
+    trace_episodes: int = 3  # test episodes per method drawn in trajectories.png
+    bootstrap_reps: int = 10_000  # stratified bootstrap resamples of the IQM intervals
+    budget_s: float = 0.0  # start no program after this many seconds (0: no limit)
+    quick: bool = False  # the smoke-run sizing on the test preset
+    train_overrides: tuple[str, ...] = ()  # "field=value" or "field=v1|v2"; env fields as "env.field=value"
+
+    def check(self) -> None:
+        require(re.fullmatch(r"[\w.-]+", self.name) is not None, f"NAME must be letters, digits, '_', '-' or '.', got {self.name!r}")
+        for name in ("methods", "scenes", "reward_modes"):
+            values = getattr(self, name)
+            require(len(values) >= 1 and len(set(values)) == len(values), f"{name} must list distinct values, got {values}")
+        for scene in self.scenes:
+            require(scene in envs.names(), f"unknown scene {scene!r}; choose one of: {', '.join(envs.names())}")
+        require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds}")
+        require(self.trace_episodes >= 0, f"trace_episodes must be >= 0, got {self.trace_episodes}")
+        require(self.bootstrap_reps >= 100, f"bootstrap_reps must be >= 100, got {self.bootstrap_reps}")
+        require(self.budget_s >= 0, f"budget_s must be >= 0, got {self.budget_s}")
+        owned = {"algo": "METHODS", "env": "SCENES", "env.reward_mode": "REWARDS", "env_overrides": "env.<field>=value"}
+        for item in self.train_overrides:
+            field, sep, value = item.partition("=")
+            require(bool(sep) and bool(value), f"override {item!r} must be field=value")
+            require(field not in owned, f"set {field} with {owned.get(field)}, not {field}=")
+            values = value.split("|")
+            require(len(set(values)) == len(values), f"{field} lists a value twice: {value}")
+
+
+class Cell(NamedTuple):
+    id: str  # file stem under cells/
+    method: str
+    scene: str
+    reward_mode: str
+    values: tuple[tuple[str, str], ...]  # the list-axis values of this cell, (field, value)
+    config: train.TrainConfig
+
+
+def plan(sweep: SweepConfig) -> list[list[Cell]]:
+    """The cells, grouped into programs (cells that differ only in `Hyper` fields). Every
+    config is built and checked here, before anything compiles."""
+    fixed, axes = {}, {}
+    for item in sweep.train_overrides:
+        field, _, value = item.partition("=")
+        if "|" in value:
+            axes[field] = value.split("|")
+        else:
+            fixed[field] = value
+    static_axes = {k: v for k, v in axes.items() if k not in Hyper._fields}
+    hyper_axes = {k: v for k, v in axes.items() if k in Hyper._fields}
+    programs = []
+    for scene, reward_mode, method in itertools.product(sweep.scenes, sweep.reward_modes, sweep.methods):
+        for static in _combinations(static_axes):
+            program = []
+            for hyper in _combinations(hyper_axes):
+                values = static + hyper
+                config = _train_config(sweep, method, scene, reward_mode, {**fixed, **dict(values)})
+                stem = "-".join([scene, reward_mode, method, *(f"{k}={v}" for k, v in values)])
+                program.append(Cell(re.sub(r"[^\w.=-]", "_", stem), method, scene, reward_mode, values, config))
+            programs.append(program)
+    return programs
+
+
+def _combinations(axes: dict) -> list[tuple[tuple[str, str], ...]]:
+    return [tuple(zip(axes, combo)) for combo in itertools.product(*axes.values())]
+
+
+def _train_config(sweep: SweepConfig, method: str, scene: str, reward_mode: str, fields: dict) -> train.TrainConfig:
+    env_items = tuple(f"{k[4:]}={v}" for k, v in fields.items() if k.startswith("env.")) + (f"reward_mode={reward_mode}",)
+    train_fields = {k: v for k, v in fields.items() if not k.startswith("env.")}
+    sizing = QUICK_SIZING if sweep.quick else GPU_SIZING
+    preset = "test" if sweep.quick else "gpu"
+    return train.make_config(preset, **{**sizing, **train_fields}, algo=method, env=scene, env_overrides=env_items)
+
+
+def seeds_of(sweep: SweepConfig, config: train.TrainConfig) -> list[int]:
+    return [config.seed + i for i in range(sweep.seeds)]
+
+
+# -- one program: train all its runs vmapped, then test them ------------------------------
+
+
+def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, label: str, progress: bool = True) -> list[dict]:
+    """Trains and tests the cells of one program; returns one record per cell."""
+    from tqdm import tqdm
+
+    trainer = train.make_train(cells[0].config)
+    seeds = seeds_of(sweep, cells[0].config)
+    runs = [(cell, seed) for cell in cells for seed in seeds]  # run r: cell r // len(seeds), seed r % len(seeds)
+    keys = jp.stack([jax.random.PRNGKey(seed) for _, seed in runs])
+    hypers = jax.tree.map(lambda *xs: jp.stack(xs), *(train.hyper_from_config(cell.config) for cell, _ in runs))
+
+    t0 = time.perf_counter()
+    init = jax.jit(jax.vmap(trainer.init)).lower(keys, hypers).compile()
+    state_shape = jax.eval_shape(jax.vmap(trainer.init), keys, hypers)
+    chunk = jax.jit(jax.vmap(trainer.chunk), donate_argnums=0).lower(state_shape).compile()
+    evaluate = jax.jit(jax.vmap(train.make_evaluate(trainer, sweep.trace_episodes))).lower(state_shape).compile()
+    t1 = time.perf_counter()
+
+    state = init(keys, hypers)
+    curves = {"env_steps": [], "success_rate": [], "intrinsic_reward": [], "episode_return": []}
+    last = []
+    bar = tqdm(total=trainer.num_calls, desc=label, unit="call", disable=not progress, dynamic_ncols=True)
+    for _ in range(trainer.num_calls):
+        t_call = time.perf_counter()
+        state, metrics = chunk(state)
+        metrics = jax.device_get(metrics)
+        last = [train.summarize_call(jax.tree.map(itemgetter(r), metrics)) for r in range(len(runs))]
+        curves["env_steps"].append(int(state.env_steps[0]))
+        curves["success_rate"].append([s["train/success_rate"] for s in last])
+        curves["intrinsic_reward"].append([s["reward/intrinsic"] for s in last])
+        curves["episode_return"].append([s["train/episode_return"] for s in last])
+        rate = float(np.sum(metrics["count/env_steps"])) / (time.perf_counter() - t_call)
+        bar.update(1)
+        bar.set_postfix_str(f"{rate / 1e3:,.0f}k env-steps/s  train success {np.mean(curves['success_rate'][-1]):.2f}")
+    bar.close()
+    t2 = time.perf_counter()
+
+    episodes = jax.device_get(evaluate(state))
+    problems = [train.find_nan(last[r], jax.tree.map(itemgetter(r), state)) for r in range(len(runs))]
+    pairs = (cells[0].scene, np.asarray(episodes["start"][0]).tobytes(), np.asarray(episodes["goal"][0]).tobytes())
+    if pairs not in shortest_cache:  # every run of every program tests the same pairs of a scene
+        shortest_cache[pairs] = shortest_success_paths(trainer.env, jax.tree.map(itemgetter(0), episodes), FreeSpaceGrid(trainer.env))
+    shortest = shortest_cache[pairs]
+    per_run = [summarize(jax.tree.map(itemgetter(r), episodes), shortest) for r in range(len(runs))]
+    t3 = time.perf_counter()
+
+    program = {
+        "cells": [cell.id for cell in cells],
+        "runs": len(runs),
+        "compile_s": t1 - t0,
+        "train_s": t2 - t1,
+        "eval_s": t3 - t2,
+        "env_steps_per_s": len(runs) * curves["env_steps"][-1] / (t2 - t1),
+    }
+    out = []
+    for c, cell in enumerate(cells):
+        rows = slice(c * len(seeds), (c + 1) * len(seeds))
+        out.append({
+            "id": cell.id,
+            "method": cell.method,
+            "scene": cell.scene,
+            "reward_mode": cell.reward_mode,
+            "values": dict(cell.values),
+            "seeds": seeds,
+            "smoke_run": sweep.quick,
+            "config": train.config_to_json(cell.config),
+            "env_steps_per_seed": curves["env_steps"][-1],
+            "program": program,
+            "per_seed": per_run[rows],
+            "diverged": problems[rows],
+            "curves": {"env_steps": curves["env_steps"], **{k: np.asarray(v)[:, rows].T for k, v in curves.items() if k != "env_steps"}},
+            "episodes": {
+                **{k: np.asarray(episodes[k])[rows] for k in ("outcome", "steps", "path_length")},
+                "shortest_path": shortest,
+            },
+            "traces": _traces(episodes, c * len(seeds)),
+            "device": records.device(),
+            "versions": records.versions(),
+        })
+    return out
+
+
+def _traces(episodes: dict, run: int) -> list[dict]:
+    """The traced test episodes of one run (its first seed's): path up to each one's end."""
+    if "trace_position" not in episodes:
+        return []
+    steps, outcome = np.asarray(episodes["steps"][run]), np.asarray(episodes["outcome"][run])
+    positions = np.asarray(episodes["trace_position"][run])
+    return [{"position": positions[j, : steps[j] + 1], "steps": steps[j], "outcome": outcome[j]} for j in range(len(positions))]
+
+
+# -- the sweep ------------------------------------------------------------------------------
+
+
+def cell_path(sweep: SweepConfig, cell: Cell) -> Path:
+    return Path(sweep.out) / sweep.name / "cells" / f"{cell.id}.json"
+
+
+def is_done(sweep: SweepConfig, cell: Cell) -> bool:
+    """Whether the cell is saved; an error if it was saved with other settings."""
+    path = cell_path(sweep, cell)
+    if not path.is_file():
+        return False
+    saved = json.loads(path.read_text())
+    wanted = records.jsonable(train.config_to_json(cell.config))
+    if saved["config"] != wanted or saved["seeds"] != seeds_of(sweep, cell.config):
+        differ = sorted(k for k in wanted if saved["config"].get(k) != wanted[k]) or ["seeds"]
+        raise ConfigError(f"{path} was trained with other settings ({', '.join(differ)}); choose another NAME or remove it")
+    return True
+
+
+def run(sweep: SweepConfig, progress: bool = True) -> dict:
+    """Runs the programs whose cells are not saved yet, then writes the outputs. Returns
+    the ids of the cells trained now, skipped (saved before) and left (budget)."""
+    from experiments import sweep_report
+
+    sweep_report.load_rliable()  # fail before training, not after it
+    programs = plan(sweep)
+    t_start = time.perf_counter()
+    trained, skipped, left = [], [], []
+    shortest_cache = {}
+    for i, cells in enumerate(programs):
+        ids = [cell.id for cell in cells]
+        label = f"[{i + 1}/{len(programs)}] {', '.join(ids)}"
+        if all(is_done(sweep, cell) for cell in cells):
+            print(f"{label}: done before, skipped")
+            skipped += ids
+            continue
+        if sweep.budget_s and time.perf_counter() - t_start > sweep.budget_s:
+            left += ids
+            continue
+        for record in run_program(sweep, cells, shortest_cache, label, progress):
+            records.write_json(cell_path(sweep, next(c for c in cells if c.id == record["id"])), record)
+            timing = record["program"]
+            sr = [s["success_rate"] for s in record["per_seed"]]
+            print(f"{record['id']}: compile {timing['compile_s']:.0f} s, train {timing['train_s']:.0f} s "
+                  f"({timing['env_steps_per_s'] / 1e3:,.0f}k env-steps/s), test {timing['eval_s']:.0f} s; "
+                  f"success {np.mean(sr):.3f} over {len(sr)} seeds")
+            for seed, problem in zip(record["seeds"], record["diverged"]):
+                if problem:
+                    print(f"warning: {record['id']} seed {seed} diverged: {problem}")
+        trained += ids
+    if left:
+        print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
+    cells = [json.loads(cell_path(sweep, cell).read_text()) for program in programs for cell in program if cell_path(sweep, cell).is_file()]
+    if cells:
+        written = sweep_report.write(Path(sweep.out) / sweep.name, sweep, cells, wall_s=time.perf_counter() - t_start)
+        print(f"wrote {', '.join(p.name for p in written)} in {Path(sweep.out) / sweep.name}")
+    return {"trained": trained, "skipped": skipped, "left": left}
+
+
+# -- command line ---------------------------------------------------------------------------
+
+_OPTIONS = {
+    "NAME": "name", "METHODS": "methods", "SEEDS": "seeds", "SCENES": "scenes", "REWARDS": "reward_modes", "OUT": "out",
+    "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s",
+}
+_TRAIN_ALIASES = {"STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "EPISODES": "eval_episodes"}
+
+
+def parse_args(argv: list[str]) -> SweepConfig:
+    flags = [a for a in argv if a.startswith("--")]
+    unknown = [f for f in flags if f not in ("--quick", "--help")]
+    if unknown:
+        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --quick, --help")
+    options, overrides = {}, []
+    for key, value in parse_key_values([a for a in argv if not a.startswith("--")]).items():
+        if key in _OPTIONS:
+            options[_OPTIONS[key]] = value
+        elif key.isupper() and key not in _TRAIN_ALIASES:
+            raise ConfigError(f"unknown option {key}; valid options: {', '.join([*_OPTIONS, *_TRAIN_ALIASES])}, or training / env.<field> fields")
+        else:
+            overrides.append(f"{_TRAIN_ALIASES.get(key, key)}={value}")
+    quick = "--quick" in flags
+    return replace_checked(SweepConfig(), **{**(QUICK if quick else {}), **options}, quick=quick, train_overrides=tuple(overrides))
+
+
+def main(argv: list[str]) -> dict:
+    if "--help" in argv:
+        print(__doc__)
+        return {}
+    try:
+        sweep = parse_args(argv)
+        programs = plan(sweep)
+        print(f"sweep {sweep.name}{' (SMOKE RUN: --quick)' if sweep.quick else ''}: {sum(map(len, programs))} cells in "
+              f"{len(programs)} programs, {sweep.seeds} seeds each, device {records.device()}", flush=True)
+        result = run(sweep)
+    except (ConfigError, ImportError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
+    if result["left"]:
+        raise SystemExit(INCOMPLETE)
+    return result
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,109 @@
+"""python -m experiments.sweep: the grid, a smaller-than-quick run producing every file, resume."""
+
+import csv
+import json
+import sys
+
+import pytest
+
+from experiments import sweep
+
+FILES = ("table1.md", "table1.csv", "fig5_steps_hist.png", "fig6_timeouts.png", "learning_curves.png", "trajectories.png", "summary.json")
+
+
+def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
+    config = sweep.parse_args(["--quick", "METHODS=td3,a3c", "REWARDS=dense,sparse", "actor_lr=0.001|0.003", "n_step=1|3", "env.max_steps=50"])
+    programs = sweep.plan(config)
+    assert len(programs) == 2 * 2 * 2  # methods x reward modes x n_step values
+    assert all(len(program) == 2 for program in programs)  # the two actor_lr values train together
+    first = programs[0]
+    assert [cell.id for cell in first] == ["static_maze-dense-td3-n_step=1-actor_lr=0.001", "static_maze-dense-td3-n_step=1-actor_lr=0.003"]
+    assert [cell.config.actor_lr for cell in first] == [0.001, 0.003] and first[0].config.n_step == 1
+    assert first[0].config.env_overrides == ("max_steps=50", "reward_mode=dense")
+    assert programs[-1][0].config.algo == "a3c" and programs[-1][0].config.env_overrides[-1] == "reward_mode=sparse"
+    assert first[0].config.total_env_steps == sweep.QUICK_SIZING["total_env_steps"]
+    assert sweep.seeds_of(config, first[0].config) == [0, 1]
+    gpu = sweep.plan(sweep.parse_args([]))
+    assert len(gpu) == 10 and gpu[0][0].config.num_envs == 1024  # 5 methods x dense, sparse
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["METHODS=td3,ppo"], "methods='ppo' is not valid; choose one of: 'irm_td3', 'icm_td3', 'td3', 'ddpg', 'a3c'"),
+        (["actor_lr=0.1|0.1"], "actor_lr lists a value twice: 0.1|0.1"),
+        (["SCENES=moon"], "unknown scene 'moon'; choose one of: static_maze, random_boxes, empty"),
+        (["REWARDS=shaped"], "reward_modes='shaped' is not valid; choose one of: 'dense', 'sparse'"),
+        (["SEEDS=0"], "seeds must be >= 1, got 0"),
+        (["FOO=1"], "unknown option FOO; valid options: NAME, METHODS"),
+        (["algo=td3"], "set algo with METHODS, not algo="),
+        (["env.reward_mode=sparse"], "set env.reward_mode with REWARDS"),
+        (["num_envs=8|0"], "num_envs must be >= 1, got 0"),
+        (["env.max_steps=many"], "max_steps must be an integer, got 'many'"),
+        (["--fast"], "unknown flag --fast; valid flags: --quick, --help"),
+    ],
+)
+def test_bad_options_stop_before_compiling_with_one_line(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, capsys):
+    # one program: td3 with two actor learning rates x 2 seeds, vmapped together
+    args = ["--quick", f"OUT={tmp_path}", "NAME=ci", "METHODS=td3", "SCENES=empty", "actor_lr=0.001|0.003", "env.max_steps=30",
+            "STEPS=800", "EPISODES=12", "TRACE=2", "BOOTSTRAP=100"]
+    ids = ["empty-dense-td3-actor_lr=0.001", "empty-dense-td3-actor_lr=0.003"]
+    first = sweep.main(args)
+    assert (first["trained"], first["skipped"], first["left"]) == (ids, [], [])
+    folder = tmp_path / "ci"
+    for name in FILES:
+        assert (folder / name).stat().st_size > 0, name
+
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["smoke_run"] and "SMOKE RUN" in summary["note"] and len(summary["table"]) == 2
+    row = summary["table"][0]
+    assert (row["method"], row["seeds"], row["episodes_per_seed"], row["values"]) == ("td3", 2, 12, {"actor_lr": "0.001"})
+    assert set(row["success_rate"]) == {"mean", "ci", "iqm", "iqm_ci", "seeds_defined"}
+    assert all(summary["wall_s"][stage] > 0 for stage in ("compile", "train", "eval", "report"))
+    assert "SMOKE RUN" in (folder / "table1.md").read_text() and "| td3 |" in (folder / "table1.md").read_text()
+    with open(folder / "table1.csv") as f:
+        table = list(csv.DictReader(f))
+    assert [r["run"] for r in table] == ["smoke", "smoke"] and float(table[0]["success_rate_mean"]) >= 0
+
+    cell = json.loads((folder / "cells" / f"{ids[0]}.json").read_text())
+    assert cell["seeds"] == [0, 1] and len(cell["per_seed"]) == 2 and cell["env_steps_per_seed"] == 800
+    assert len(cell["episodes"]["outcome"]) == 2 and len(cell["episodes"]["outcome"][0]) == 12
+    assert len(cell["curves"]["success_rate"]) == 2 and len(cell["curves"]["env_steps"]) == 1  # seeds x calls
+    assert len(cell["traces"]) == 2 and len(cell["traces"][0]["position"]) == cell["traces"][0]["steps"] + 1
+    assert cell["config"]["actor_lr"] == 0.001 and cell["program"]["cells"] == ids
+
+    saved = {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()}
+    capsys.readouterr()
+    second = sweep.main(args)
+    assert (second["trained"], second["skipped"]) == ([], ids)
+    assert "done before, skipped" in capsys.readouterr().out
+    assert {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()} == saved  # not written again
+
+    with pytest.raises(SystemExit) as exit_info:  # the same NAME with other settings: an error, nothing trained
+        sweep.main([*args, "STEPS=1600"])
+    assert exit_info.value.code == 2 and "was trained with other settings (total_env_steps)" in capsys.readouterr().err
+
+
+def test_a_spent_budget_stops_with_exit_code_3(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--quick", f"OUT={tmp_path}", "METHODS=td3,ddpg", "BUDGET_S=1e-9"])
+    assert exit_info.value.code == sweep.INCOMPLETE
+    assert "2 cells left; rerun the same command to continue" in capsys.readouterr().out
+
+
+def test_without_rliable_the_sweep_stops_before_training_and_says_why(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "rliable", None)  # as on an image without it
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--quick", f"OUT={tmp_path}", "METHODS=td3"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "the sweep's IQM intervals need rliable, which did not import (ModuleNotFoundError" in err and "pip install rliable==1.2.0" in err
+    assert "\n" not in err and not (tmp_path / "quick").exists()
