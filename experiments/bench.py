@@ -32,14 +32,12 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import platform
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Literal
 
@@ -48,7 +46,7 @@ import mujoco
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import envs, robot, train
+from irm_nav import envs, records, robot, train
 from irm_nav.config import ConfigError, coerce, parse_key_values
 from irm_nav.envs.wrappers import AutoReset
 
@@ -58,21 +56,6 @@ SIZES = {  # per backend: (BATCH, batch sweep, beam sweep, obstacle sweep)
     "cpu": (256, (64, 256, 1024), (20, 180, 720), (10, 50, 200)),
 }
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
-
-
-def versions() -> dict:
-    out = {"python": platform.python_version()}
-    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "flashbax"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "missing"
-    return out
-
-
-def device_name() -> str:
-    device = jax.devices()[0]
-    return f"{device.platform}:{getattr(device, 'device_kind', '')}"
 
 
 # -- measuring one program ---------------------------------------------------------------
@@ -156,13 +139,19 @@ def physics_program(env, n: int, steps: int):
 
 
 def lidar_program(env, steps: int):
-    """Only the lidar scan. Each scan nudges the lidar by a distance that depends on the last
-    one, so XLA cannot hoist the loop-invariant scan out of the loop."""
+    """Only the lidar scan. Each scan turns and shifts the lidar by amounts that depend on the
+    last scan, as driving would: nothing in the loop is invariant, so XLA can neither hoist
+    work out of it nor keep beam directions from one step to the next."""
     site = env._lidar_site
 
     def one(data, nudge, key):
-        data = data.replace(site_xpos=data.site_xpos.at[site, 0].add(nudge))
-        return 1e-6 * jp.mean(env.lidar_ranges(data, key))
+        c, s = jp.cos(nudge), jp.sin(nudge)
+        turn = jp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        rotation = turn @ data.site_xmat[site].reshape(3, 3)
+        data = data.replace(
+            site_xpos=data.site_xpos.at[site, 0].add(nudge), site_xmat=data.site_xmat.at[site].set(rotation.reshape(data.site_xmat[site].shape))
+        )
+        return nudge + 1e-3 * jp.mean(env.lidar_ranges(data, key))
 
     scan = jax.vmap(one, in_axes=(0, 0, None))
 
@@ -332,13 +321,6 @@ def cases(sections, name: str, sizes, dynamics, steps: int, repeats: int, algos,
             yield "mujoco", f"mujoco cpu loop multiray={multiray}", lambda multiray=multiray: mujoco_baseline(name, 2.0, repeats, multiray)
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """A killed run leaves the previous file whole, never half of the new one."""
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def markdown(rows: list[dict]) -> str:
     env_rows = [r for r in rows if r["what"] != "train"]
     lines = ["| what | env | dynamics | lidar | beams | obstacles | batch | env-steps/s | compile (s) | memory (MB) |", "|" + "---|" * 10]
@@ -362,6 +344,9 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+_PLOT_LABELS = {"physics": "physics only", "lidar": "lidar only", "step": "env step", "step+autoreset": "env step + auto-reset"}
+
+
 def plot_batch(rows: list[dict], path: Path, device: str) -> None:
     """env-steps/s against batch size on static_maze with 180 beams (planar), one line per
     (what, lidar), from every section that measured that setting."""
@@ -372,8 +357,8 @@ def plot_batch(rows: list[dict], path: Path, device: str) -> None:
 
     series: dict[str, dict] = {}
     for r in rows:
-        if r["what"] in ("lidar", "step+autoreset", "physics") and r["env"] == "static_maze" and r["beams"] == 180 and r["dynamics"] == "planar":
-            label = "physics only" if r["what"] == "physics" else f"{r['what']} ({r['lidar']} lidar)"
+        if r["what"] in _PLOT_LABELS and r["env"] == "static_maze" and r["beams"] == 180 and r["dynamics"] == "planar":
+            label = _PLOT_LABELS[r["what"]] + ("" if r["what"] == "physics" else f" ({r['lidar']} lidar)")
             series.setdefault(label, {})[r["batch"]] = r["env_steps_per_s"]
     if not any(len(points) > 1 for points in series.values()):
         return
@@ -410,7 +395,7 @@ def main(argv: list[str]) -> dict:
     if args:
         raise ConfigError(f"unknown bench option(s) {', '.join(args)}; see python -m experiments.bench --help")
     out.mkdir(parents=True, exist_ok=True)
-    result = {"device": device_name(), "versions": versions(), "repeats": repeats, "rows": []}
+    result = {"device": records.device(), "versions": records.versions(), "repeats": repeats, "rows": []}
     print(f"# {result['device']}  {result['versions']}", flush=True)
     previous = json.loads((out / "bench.json").read_text()) if (out / "bench.json").exists() else None
     if previous and previous["device"] == result["device"] and previous["versions"] == result["versions"]:
@@ -420,11 +405,11 @@ def main(argv: list[str]) -> dict:
         for section, label, run_case in cases(sections, name, sizes, dynamics, steps, repeats, algos, backend, Path(scratch)):
             row = {"section": section, "steps_per_call": steps, **run_case()}
             result["rows"].append(row)
-            write_atomic(out / "bench.json", json.dumps(result, indent=1))
+            records.write_json(out / "bench.json", result)
             print(f"  {label:<70} {row['env_steps_per_s'] / 1e6:9.4f} M env-steps/s  compile {row.get('compile_s', '-')} s", flush=True)
     if backend == "gpu":
         result[f"peak_device_memory_mb/{'+'.join(sections)}"] = round(jax.devices()[0].memory_stats().get("peak_bytes_in_use", 0) / 2**20, 1)
-        write_atomic(out / "bench.json", json.dumps(result, indent=1))
+        records.write_json(out / "bench.json", result)
     table = markdown(result["rows"])
     (out / "bench.md").write_text(f"{result['device']}, {result['versions']}\n\n{table}\n")
     plot_batch(result["rows"], out / "bench_batch.png", result["device"])

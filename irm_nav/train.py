@@ -29,7 +29,7 @@ import jax
 from jax import numpy as jp
 
 from irm_nav import envs, records
-from irm_nav.agents import ALGORITHMS, make_agent
+from irm_nav.agents import make_agent
 from irm_nav.agents.common import Hyper
 from irm_nav.checkpoint import Checkpointer, load_config, save_config
 from irm_nav.config import ConfigError, describe, parse_key_values, replace_checked, require

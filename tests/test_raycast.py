@@ -5,7 +5,6 @@ import jax
 import mujoco
 import numpy as np
 import pytest
-from jax import numpy as jp
 from mujoco import mjx
 
 from irm_nav import envs, raycast, sensors

@@ -182,7 +182,10 @@ class NavEnv(Env):
         mocap_pos, mocap_quat = self.place_movable(k_movable, start, goal)
         mocap_pos = mocap_pos.at[self._goal_mocap, :2].set(goal)
         data = self._data0.replace(qpos=self._initial_qpos(start, yaw), mocap_pos=mocap_pos, mocap_quat=mocap_quat)
-        data = mjx.forward(self.mjx_model, data)
+        # poses are all the observation and the collision test read; mjx.step recomputes the
+        # rest from qpos / qvel, so the full mjx.forward would be wasted here (AutoReset runs
+        # a reset for every environment at every step)
+        data = mjx.kinematics(self.mjx_model, data)
         obs, parts = self._observe(data, k_obs)
         zero = jp.zeros(())
         info = {
