@@ -68,6 +68,7 @@ def measure(fn, carry, repeats: int, work: float) -> dict:
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(carry, key).compile()
     compile_s = time.perf_counter() - t0
+    print(f" compiled in {compile_s:.1f} s,", end="", flush=True)  # a stalled case shows which half stalls
     carry = jax.block_until_ready(compiled(carry, key))
     times = []
     for r in range(repeats):
@@ -192,6 +193,7 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     chunk = jax.jit(trainer.chunk).lower(state).compile()
     compile_s = time.perf_counter() - t0
+    print(f" compiled in {compile_s:.1f} s,", end="", flush=True)
 
     def timed_calls(state, calls):
         times = []
@@ -403,10 +405,11 @@ def main(argv: list[str]) -> dict:
         print(f"# adding to the {len(previous['rows'])} rows already in {out / 'bench.json'}", flush=True)
     with tempfile.TemporaryDirectory() as scratch:
         for section, label, run_case in cases(sections, name, sizes, dynamics, steps, repeats, algos, backend, Path(scratch)):
+            print(f"  {label:<70}", end="", flush=True)
             row = {"section": section, "steps_per_call": steps, **run_case()}
             result["rows"].append(row)
             records.write_json(out / "bench.json", result)
-            print(f"  {label:<70} {row['env_steps_per_s'] / 1e6:9.4f} M env-steps/s  compile {row.get('compile_s', '-')} s", flush=True)
+            print(f" {row['env_steps_per_s'] / 1e6:9.4f} M env-steps/s", flush=True)
     if backend == "gpu":
         result[f"peak_device_memory_mb/{'+'.join(sections)}"] = round(jax.devices()[0].memory_stats().get("peak_bytes_in_use", 0) / 2**20, 1)
         records.write_json(out / "bench.json", result)
