@@ -47,7 +47,7 @@ import numpy as np
 from jax import numpy as jp
 
 from irm_nav import envs, records, robot, train
-from irm_nav.config import ConfigError, coerce, parse_key_values
+from irm_nav.config import ConfigError, coerce, parse_key_values, replace_checked
 from irm_nav.envs.wrappers import AutoReset
 
 SECTIONS = ("physics", "lidar", "env", "train", "batch", "beams", "obstacles", "mujoco")
@@ -185,9 +185,9 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
     a few calls of collecting, so the same compiled program times both phases: the share of
     time collecting is collect-only call time / full call time."""
     collect_calls = repeats + 1
-    probe = train.make_config(preset, algo=algo)
-    per_call = probe.num_envs * probe.iterations_per_call * (probe.a3c_n_steps if algo == "a3c" else 1)
-    config = train.make_config(preset, algo=algo, learning_starts=collect_calls * per_call, eval_every_calls=0)
+    config = train.make_config(preset, algo=algo, eval_every_calls=0)
+    per_call = train.steps_per_call(config)
+    config = replace_checked(config, learning_starts=collect_calls * per_call)
     trainer = train.make_train(config)
     t0 = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))

@@ -46,10 +46,6 @@ class GeomSet(NamedTuple):
 class RayScene(NamedTuple):
     sets: tuple[GeomSet, ...]
 
-    @property
-    def num_geoms(self) -> int:
-        return sum(len(s.ids) for s in self.sets)
-
 
 def visible_geoms(model: mujoco.MjModel, geomgroup: Sequence[int], bodyexclude: Sequence[int] = ()) -> np.ndarray:
     """Ids of the geoms `mj_ray` would test with this group mask and excluded bodies."""

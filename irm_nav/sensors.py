@@ -8,7 +8,7 @@ the reference and as the oracle of the tests).
 
 from __future__ import annotations
 
-from typing import Callable, Literal, NamedTuple, Sequence
+from typing import Callable, Literal, NamedTuple, Sequence, get_args
 
 import jax
 import mujoco
@@ -47,17 +47,18 @@ def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_st
 
 Caster = Callable[[mjx.Data, jp.ndarray, jp.ndarray], jp.ndarray]
 LidarImpl = Literal["batched", "mjx"]
-LIDAR_IMPLS = ("batched", "mjx")
+LIDAR_IMPLS = get_args(LidarImpl)
 
 
-def make_caster(impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[int] = ()) -> Caster:
+def make_caster(impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[int] = (), mjx_model: mjx.Model | None = None) -> Caster:
     """A caster of unit world-frame rays (B, 3) from one origin (3,): distance to the nearest
-    obstacle in LIDAR_GEOMGROUP, not on an excluded body; inf where a ray hits nothing."""
+    obstacle in LIDAR_GEOMGROUP, not on an excluded body; inf where a ray hits nothing.
+    `mjx_model` (the mjx path's model) is put on the device from `model` if not given."""
     if impl == "batched":
         scene = raycast.make_scene(model, LIDAR_GEOMGROUP, bodyexclude)
         return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions)
     if impl == "mjx":
-        mjx_model = mjx.put_model(model)
+        mjx_model = mjx.put_model(model) if mjx_model is None else mjx_model
 
         def cast_mjx(data, origin, directions):
             ray = lambda d: mjx.ray(mjx_model, data, origin, d, LIDAR_GEOMGROUP, bodyexclude=tuple(bodyexclude))[0]
@@ -68,11 +69,16 @@ def make_caster(impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[in
     raise ValueError(f"unknown lidar implementation {impl!r}; choose one of {', '.join(LIDAR_IMPLS)}")
 
 
+def rays(spec: LidarSpec, data: mjx.Data, site_id: int) -> tuple[jp.ndarray, jp.ndarray]:
+    """World position (3,) of the lidar site and its beam directions (B, 3)."""
+    rotation = data.site_xmat[site_id].reshape(3, 3)
+    return data.site_xpos[site_id], jp.asarray(spec.directions) @ rotation.T
+
+
 def scan(spec: LidarSpec, cast: Caster, data: mjx.Data, site_id: int, rng: jax.Array) -> jp.ndarray:
     """Per-beam ranges (B,) in metres from the lidar site: max_range where nothing is hit,
     Gaussian noise of `noise_std` on hits, clipped to [0, max_range]."""
-    rotation = data.site_xmat[site_id].reshape(3, 3)
-    dist = cast(data, data.site_xpos[site_id], jp.asarray(spec.directions) @ rotation.T)
+    dist = cast(data, *rays(spec, data, site_id))
     hit = dist < spec.max_range
     if spec.noise_std > 0.0:
         dist = dist + spec.noise_std * jax.random.normal(rng, dist.shape)

@@ -177,12 +177,16 @@ def make_env(config: TrainConfig) -> envs.NavEnv:
     return envs.make(config.env, **config.env_kwargs())
 
 
+def steps_per_call(config: TrainConfig) -> int:
+    """Env steps (all environments together) of one `chunk` call; an a3c iteration steps n times."""
+    return config.num_envs * config.iterations_per_call * (config.a3c_n_steps if config.algo == "a3c" else 1)
+
+
 def make_train(config: TrainConfig, env: envs.NavEnv | None = None) -> Trainer:
     config.check()
     env = env or make_env(config)
     agent = make_agent(config.algo, config, env)
-    steps_per_iteration = config.num_envs * (config.a3c_n_steps if config.algo == "a3c" else 1)
-    num_calls = max(1, math.ceil(config.total_env_steps / (steps_per_iteration * config.iterations_per_call)))
+    num_calls = max(1, math.ceil(config.total_env_steps / steps_per_call(config)))
 
     def init(key, hyper=None):
         return agent.init(key, hyper_from_config(config) if hyper is None else hyper)

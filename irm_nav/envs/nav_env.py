@@ -144,7 +144,7 @@ class NavEnv(Env):
         self._base = m.body("base").id
         robot_bodies = np.flatnonzero(m.body_rootid == m.body_rootid[self._base])
         try:
-            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=robot_bodies)
+            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=robot_bodies, mjx_model=self.mjx_model)
         except ValueError as error:
             raise ConfigError(f"scene {config.scene!r}: {error}") from error
         self._lidar_site = m.site("lidar").id
@@ -261,8 +261,7 @@ class NavEnv(Env):
 
     def lidar_origin(self, data: mjx.Data) -> tuple[jp.ndarray, jp.ndarray]:
         """World position of the lidar and its beam directions (lidar_beams, 3)."""
-        rotation = data.site_xmat[self._lidar_site].reshape(3, 3)
-        return data.site_xpos[self._lidar_site], jp.asarray(self.lidar.directions) @ rotation.T
+        return sensors.rays(self.lidar, data, self._lidar_site)
 
     def goal_position(self, data: mjx.Data) -> jp.ndarray:
         return data.mocap_pos[self._goal_mocap, :2]
