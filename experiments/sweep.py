@@ -19,7 +19,8 @@ and throughput are reported per call. Seed s starts from PRNGKey(s), so it train
 Methods, scenes, reward modes and shape-changing fields are separate programs, run one
 after another. After training, each program's runs play the test protocol of
 `experiments.evaluate` (eval_episodes on the eval_seed pairs, deterministic policy, vmapped
-over runs and episodes) and each cell is saved atomically to results/<NAME>/cells/<cell>.json.
+over runs and episodes) and each cell is saved atomically to results/<NAME>/cells/<cell>.json. While one program
+trains, the next one compiles on a worker thread, so only the first compile is waited for.
 
 Resume. A rerun of the same command skips the cells already saved (a program whose cells
 are all saved is not compiled) and redoes an unfinished program from its start. BUDGET_S
@@ -58,6 +59,7 @@ import re
 import sys
 import time
 import typing
+from concurrent.futures import ThreadPoolExecutor
 from operator import itemgetter
 from pathlib import Path
 from typing import NamedTuple
@@ -171,32 +173,48 @@ def seeds_of(sweep: SweepConfig, config: train.TrainConfig) -> list[int]:
 # -- one program: train all its runs vmapped, then test them ------------------------------
 
 
-def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, label: str, progress: bool = True) -> list[dict]:
-    """Trains and tests the cells of one program; returns one record per cell."""
-    from tqdm import tqdm
+class Program(NamedTuple):
+    """One program compiled: its trainer, the AOT-compiled init, chunk and test functions,
+    and the keys and `Hyper` values of its runs (cell r // seeds, seed r % seeds)."""
 
+    trainer: train.Trainer
+    init: typing.Callable
+    chunk: typing.Callable
+    evaluate: typing.Callable
+    keys: jax.Array
+    hypers: Hyper
+    compile_s: float
+
+
+def compile_program(sweep: SweepConfig, cells: list[Cell]) -> Program:
+    t0 = time.perf_counter()
     trainer = train.make_train(cells[0].config)
-    seeds = seeds_of(sweep, cells[0].config)
-    runs = [(cell, seed) for cell in cells for seed in seeds]  # run r: cell r // len(seeds), seed r % len(seeds)
+    runs = [(cell, seed) for cell in cells for seed in seeds_of(sweep, cells[0].config)]
     keys = jp.stack([jax.random.PRNGKey(seed) for _, seed in runs])
     hypers = jax.tree.map(lambda *xs: jp.stack(xs), *(train.hyper_from_config(cell.config) for cell, _ in runs))
-
-    t0 = time.perf_counter()
     init = jax.jit(jax.vmap(trainer.init)).lower(keys, hypers).compile()
     state_shape = jax.eval_shape(jax.vmap(trainer.init), keys, hypers)
     chunk = jax.jit(jax.vmap(trainer.chunk), donate_argnums=0).lower(state_shape).compile()
     evaluate = jax.jit(jax.vmap(train.make_evaluate(trainer, sweep.trace_episodes))).lower(state_shape).compile()
-    t1 = time.perf_counter()
+    return Program(trainer, init, chunk, evaluate, keys, hypers, time.perf_counter() - t0)
 
-    state = init(keys, hypers)
+
+def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shortest_cache: dict, label: str, progress: bool = True) -> list[dict]:
+    """Trains and tests the cells of one compiled program; returns one record per cell."""
+    from tqdm import tqdm
+
+    trainer, seeds = compiled.trainer, seeds_of(sweep, cells[0].config)
+    runs = len(compiled.keys)
+    t1 = time.perf_counter()
+    state = compiled.init(compiled.keys, compiled.hypers)
     curves = {"env_steps": [], "success_rate": [], "intrinsic_reward": [], "episode_return": []}
     last = []
     bar = tqdm(total=trainer.num_calls, desc=label, unit="call", disable=not progress, dynamic_ncols=True)
     for _ in range(trainer.num_calls):
         t_call = time.perf_counter()
-        state, metrics = chunk(state)
+        state, metrics = compiled.chunk(state)
         metrics = jax.device_get(metrics)
-        last = [train.summarize_call(jax.tree.map(itemgetter(r), metrics)) for r in range(len(runs))]
+        last = [train.summarize_call(jax.tree.map(itemgetter(r), metrics)) for r in range(runs)]
         curves["env_steps"].append(int(state.env_steps[0]))
         curves["success_rate"].append([s["train/success_rate"] for s in last])
         curves["intrinsic_reward"].append([s["reward/intrinsic"] for s in last])
@@ -207,22 +225,22 @@ def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, lab
     bar.close()
     t2 = time.perf_counter()
 
-    episodes = jax.device_get(evaluate(state))
-    problems = [train.find_nan(last[r], jax.tree.map(itemgetter(r), state)) for r in range(len(runs))]
+    episodes = jax.device_get(compiled.evaluate(state))
+    problems = [train.find_nan(last[r], jax.tree.map(itemgetter(r), state)) for r in range(runs)]
     pairs = (cells[0].scene, np.asarray(episodes["start"][0]).tobytes(), np.asarray(episodes["goal"][0]).tobytes())
     if pairs not in shortest_cache:  # every run of every program tests the same pairs of a scene
         shortest_cache[pairs] = shortest_success_paths(trainer.env, jax.tree.map(itemgetter(0), episodes), FreeSpaceGrid(trainer.env))
     shortest = shortest_cache[pairs]
-    per_run = [summarize(jax.tree.map(itemgetter(r), episodes), shortest) for r in range(len(runs))]
+    per_run = [summarize(jax.tree.map(itemgetter(r), episodes), shortest) for r in range(runs)]
     t3 = time.perf_counter()
 
     program = {
         "cells": [cell.id for cell in cells],
-        "runs": len(runs),
-        "compile_s": t1 - t0,
+        "runs": runs,
+        "compile_s": compiled.compile_s,  # while the program before it trained, for all but the first
         "train_s": t2 - t1,
         "eval_s": t3 - t2,
-        "env_steps_per_s": len(runs) * curves["env_steps"][-1] / (t2 - t1),
+        "env_steps_per_s": runs * curves["env_steps"][-1] / (t2 - t1),
     }
     out = []
     for c, cell in enumerate(cells):
@@ -290,28 +308,41 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
     programs = plan(sweep)
     t_start = time.perf_counter()
     trained, skipped, left = [], [], []
-    shortest_cache = {}
+    todo = []
     for i, cells in enumerate(programs):
-        ids = [cell.id for cell in cells]
-        label = f"[{i + 1}/{len(programs)}] {', '.join(ids)}"
+        label = f"[{i + 1}/{len(programs)}] {', '.join(cell.id for cell in cells)}"
         if all(is_done(sweep, cell) for cell in cells):
             print(f"{label}: done before, skipped")
-            skipped += ids
-            continue
-        if sweep.budget_s and time.perf_counter() - t_start > sweep.budget_s:
-            left += ids
-            continue
-        for record in run_program(sweep, cells, shortest_cache, label, progress):
-            records.write_json(cell_path(sweep, next(c for c in cells if c.id == record["id"])), record)
-            timing = record["program"]
-            sr = [s["success_rate"] for s in record["per_seed"]]
-            print(f"{record['id']}: compile {timing['compile_s']:.0f} s, train {timing['train_s']:.0f} s "
-                  f"({timing['env_steps_per_s'] / 1e3:,.0f}k env-steps/s), test {timing['eval_s']:.0f} s; "
-                  f"success {np.mean(sr):.3f} over {len(sr)} seeds")
-            for seed, problem in zip(record["seeds"], record["diverged"]):
-                if problem:
-                    print(f"warning: {record['id']} seed {seed} diverged: {problem}")
-        trained += ids
+            skipped += [cell.id for cell in cells]
+        else:
+            todo.append((label, cells))
+    shortest_cache = {}
+    # The next program compiles on a worker thread while this one trains (XLA compiles
+    # without the GIL; a GPU program takes about a minute), if the budget will let it start:
+    # a program is assumed to take as long as the one before it.
+    with ThreadPoolExecutor(max_workers=1) as compiler:
+        upcoming, last_s = None, 0.0
+        for n, (label, cells) in enumerate(todo):
+            started = time.perf_counter() - t_start
+            if sweep.budget_s and started > sweep.budget_s:
+                left += [cell.id for _, program in todo[n:] for cell in program]
+                break
+            compiled = upcoming.result() if upcoming else compile_program(sweep, cells)
+            upcoming = None
+            if n + 1 < len(todo) and (not sweep.budget_s or started + last_s < sweep.budget_s):
+                upcoming = compiler.submit(compile_program, sweep, todo[n + 1][1])
+            for record in run_program(sweep, cells, compiled, shortest_cache, label, progress):
+                records.write_json(cell_path(sweep, next(c for c in cells if c.id == record["id"])), record)
+                timing = record["program"]
+                sr = [s["success_rate"] for s in record["per_seed"]]
+                print(f"{record['id']}: compile {timing['compile_s']:.0f} s, train {timing['train_s']:.0f} s "
+                      f"({timing['env_steps_per_s'] / 1e3:,.0f}k env-steps/s), test {timing['eval_s']:.0f} s; "
+                      f"success {np.mean(sr):.3f} over {len(sr)} seeds")
+                for seed, problem in zip(record["seeds"], record["diverged"]):
+                    if problem:
+                        print(f"warning: {record['id']} seed {seed} diverged: {problem}")
+            trained += [cell.id for cell in cells]
+            last_s = time.perf_counter() - t_start - started
     if left:
         print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
     cells = [json.loads(cell_path(sweep, cell).read_text()) for program in programs for cell in program if cell_path(sweep, cell).is_file()]

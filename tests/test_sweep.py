@@ -3,6 +3,7 @@
 import csv
 import json
 import sys
+import threading
 
 import pytest
 
@@ -107,3 +108,23 @@ def test_without_rliable_the_sweep_stops_before_training_and_says_why(tmp_path, 
     err = capsys.readouterr().err.strip()
     assert "the sweep's IQM intervals need rliable, which did not import (ModuleNotFoundError" in err and "pip install rliable==1.2.0" in err
     assert "\n" not in err and not (tmp_path / "quick").exists()
+
+
+def test_the_next_program_compiles_while_one_trains(tmp_path, monkeypatch):
+    compiled_once = {}  # method -> set once its program has compiled
+
+    def fake_compile(config, cells):
+        compiled_once.setdefault(cells[0].method, threading.Event()).set()
+        return f"program of {cells[0].method}"
+
+    def fake_run(config, cells, compiled, shortest_cache, label, progress=True):
+        assert compiled == f"program of {cells[0].method}"
+        following = {"ddpg": "td3", "td3": "a3c"}.get(cells[0].method)
+        if following:  # returns only once the following program has compiled meanwhile
+            assert compiled_once.setdefault(following, threading.Event()).wait(timeout=30), f"{following} did not compile during {cells[0].method}"
+        return []
+
+    monkeypatch.setattr(sweep, "compile_program", fake_compile)
+    monkeypatch.setattr(sweep, "run_program", fake_run)
+    result = sweep.run(sweep.parse_args(["--quick", f"OUT={tmp_path}", "METHODS=ddpg,td3,a3c"]), progress=False)
+    assert result["trained"] == ["static_maze-dense-ddpg", "static_maze-dense-td3", "static_maze-dense-a3c"]
