@@ -1,6 +1,6 @@
 """Trains and evaluates a grid: methods x seeds x scenes x reward modes x fields given as lists.
 
-    python -m experiments.sweep [--quick] [NAME=table1] [METHODS=ddpg,a3c,td3,icm_td3,irm_td3]
+    python -m experiments.sweep [--quick] [--report] [NAME=table1] [METHODS=ddpg,a3c,td3,icm_td3,irm_td3]
         [SEEDS=5] [SCENES=static_maze] [REWARDS=dense,sparse] [OUT=results] [TRACE=3]
         [BOOTSTRAP=10000] [BUDGET_S=0] [STEPS=n] [NUM_ENVS=n] [EPISODES=n]
         [field=value ...] [field='v1|v2' ...] [env.field=value ...] [--help]
@@ -26,7 +26,9 @@ Resume. A rerun of the same command skips the cells already saved (a program who
 are all saved is not compiled) and redoes an unfinished program from its start. BUDGET_S
 starts no program once that many seconds have passed since the sweep started, writes the
 outputs of the cells done and exits with code 3: for machines that cut a command off after
-a time limit, rerun the same command until it exits with 0. A cell saved with other
+a time limit, rerun the same command until it exits with 0. `--report` trains nothing: it
+writes the outputs from the cells saved so far (cells trained elsewhere, copied into
+cells/), names the ones missing and exits with code 3 if any are. A cell saved with other
 settings than the command's is an error (choose another NAME).
 
 Outputs in results/<NAME>/ (experiments/sweep_report.py): table1.md, table1.csv,
@@ -38,11 +40,12 @@ seed, batch 1,024 (the preset's 2 replayed samples per new transition), a 1M-tra
 buffer and 12M env steps per seed, exploration noise decaying over the first 6M. Why: the
 single-seed `gpu` run (4,096 envs) stepped 0.73 M env-steps/s and reached 92.5 % held-out
 success after 56M steps and 27k updates. Five seeds of 1,024 envs step 5,120 envs and
-sample 5 x 2 batches of 1,024 per iteration, about 1.25 times one 4,096-env iteration, so
-about 0.6 M env-steps/s in all is expected (an estimate: no GPU sweep has run yet). 12M steps
-x 5 seeds then take about 100 s per cell, plus about 50 s of compiling and testing, and the
-10 cells of 5 methods x {dense, sparse} on static_maze about 25 minutes. Each seed gets 23k
-updates of batch 1,024, as many updates as the 92.5 % run, on 5x fewer env steps.
+sample 5 x 2 batches of 1,024 per iteration, about 1.25 times one 4,096-env iteration.
+Measured on one H100: 0.50-0.74 M env-steps/s for the off-policy methods, so 12M steps x 5
+seeds train in 82-120 s per cell (a3c: 33-37 s), and the 10 cells of 5 methods x {dense,
+sparse} on static_maze take about 18 minutes in one command (only the first of their 36-85 s
+compiles is waited for). Each seed gets 23k updates of batch 1,024, as many updates as the
+92.5 % run, on 5x fewer env steps.
 `--quick` is a smoke run of the whole pipeline in under 10 minutes on a 2-core CPU: the
 5 methods on static_maze with the dense reward only, the `test` preset's tiny networks, 2
 seeds, 3,200 env steps per seed (a3c: one call of 4,000), 100 test episodes. Compiling
@@ -98,6 +101,7 @@ class SweepConfig:
     bootstrap_reps: int = 10_000  # stratified bootstrap resamples of the IQM intervals
     budget_s: float = 0.0  # start no program after this many seconds (0: no limit)
     quick: bool = False  # the smoke-run sizing on the test preset
+    report_only: bool = False  # write the outputs of the saved cells, train nothing
     train_overrides: tuple[str, ...] = ()  # "field=value" or "field=v1|v2"; env fields as "env.field=value"
 
     def check(self) -> None:
@@ -316,6 +320,9 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
             skipped += [cell.id for cell in cells]
         else:
             todo.append((label, cells))
+    if sweep.report_only:
+        left = [cell.id for _, cells in todo for cell in cells]
+        todo = []
     shortest_cache = {}
     # The next program compiles on a worker thread while this one trains (XLA compiles
     # without the GIL; a GPU program takes about a minute), if the budget will let it start:
@@ -343,7 +350,9 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
                         print(f"warning: {record['id']} seed {seed} diverged: {problem}")
             trained += [cell.id for cell in cells]
             last_s = time.perf_counter() - t_start - started
-    if left:
+    if left and sweep.report_only:
+        print(f"--report: {len(left)} cells not trained yet: {', '.join(left)}")
+    elif left:
         print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
     cells = [json.loads(cell_path(sweep, cell).read_text()) for program in programs for cell in program if cell_path(sweep, cell).is_file()]
     if cells:
@@ -363,9 +372,9 @@ _TRAIN_ALIASES = {"STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "EPISODES"
 
 def parse_args(argv: list[str]) -> SweepConfig:
     flags = [a for a in argv if a.startswith("--")]
-    unknown = [f for f in flags if f not in ("--quick", "--help")]
+    unknown = [f for f in flags if f not in ("--quick", "--report", "--help")]
     if unknown:
-        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --quick, --help")
+        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --quick, --report, --help")
     options, overrides = {}, []
     for key, value in parse_key_values([a for a in argv if not a.startswith("--")]).items():
         if key in _OPTIONS:
@@ -375,7 +384,7 @@ def parse_args(argv: list[str]) -> SweepConfig:
         else:
             overrides.append(f"{_TRAIN_ALIASES.get(key, key)}={value}")
     quick = "--quick" in flags
-    return replace_checked(SweepConfig(), **{**(QUICK if quick else {}), **options}, quick=quick, train_overrides=tuple(overrides))
+    return replace_checked(SweepConfig(), **{**(QUICK if quick else {}), **options}, quick=quick, report_only="--report" in flags, train_overrides=tuple(overrides))
 
 
 def main(argv: list[str]) -> dict:

@@ -99,6 +99,7 @@ def write(out_dir: Path, sweep, cells: list[dict], wall_s: float) -> list[Path]:
         "table": rows,
         "cells": [{k: v for k, v in cell.items() if k not in ("curves", "episodes", "traces")} for cell in cells],
         "wall_s": {**stages, "report": time.perf_counter() - t0, "this_invocation": wall_s + time.perf_counter() - t0},
+        "trained_on": _trained_on(cells),  # the cells' devices; "device" is the report's
         "device": records.device(),
         "versions": records.versions(),
         "files": [p.name for p in paths],
@@ -168,7 +169,8 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
             f"## {label}", "",
             f"{config['eval_episodes']} test episodes per seed (start/goal pairs from eval_seed {config['eval_seed']}, "
             f"at most {_env_config(config).max_steps} steps, deterministic policy), {setting[0]['seeds']} seeds per method, "
-            f"{config['total_env_steps']:,} training env steps per seed. timeouts: episodes of a test that hit the step limit.", "",
+            f"{config['total_env_steps']:,} training env steps per seed, trained on {', '.join(_trained_on(cells))}. "
+            "timeouts: episodes of a test that hit the step limit.", "",
         ]
         for statistic, caption in (("mean", "Mean over seeds [95 % t interval]"),
                                    ("iqm", f"IQM over seeds [95 % stratified bootstrap interval, rliable, {reps:,} resamples]")):
@@ -178,6 +180,10 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
                 lines.append(f"| {row['method']} | " + " | ".join(cells_text) + " |")
             lines.append("")
     return "\n".join(lines)
+
+
+def _trained_on(cells: list[dict]) -> list[str]:
+    return sorted({cell["device"] for cell in cells})
 
 
 def _estimate(figure: dict, statistic: str, scale: float, fmt: str, seeds: int) -> str:

@@ -8,6 +8,7 @@ import threading
 import pytest
 
 from experiments import sweep
+from irm_nav import records
 
 FILES = ("table1.md", "table1.csv", "fig5_steps_hist.png", "fig6_timeouts.png", "learning_curves.png", "trajectories.png", "summary.json")
 
@@ -41,7 +42,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
         (["env.reward_mode=sparse"], "set env.reward_mode with REWARDS"),
         (["num_envs=8|0"], "num_envs must be >= 1, got 0"),
         (["env.max_steps=many"], "max_steps must be an integer, got 'many'"),
-        (["--fast"], "unknown flag --fast; valid flags: --quick, --help"),
+        (["--fast"], "unknown flag --fast; valid flags: --quick, --report, --help"),
     ],
 )
 def test_bad_options_stop_before_compiling_with_one_line(argv, message, capsys):
@@ -69,6 +70,7 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, caps
     assert (row["method"], row["seeds"], row["episodes_per_seed"], row["values"]) == ("td3", 2, 12, {"actor_lr": "0.001"})
     assert set(row["success_rate"]) == {"mean", "ci", "iqm", "iqm_ci", "seeds_defined"}
     assert all(summary["wall_s"][stage] > 0 for stage in ("compile", "train", "eval", "report"))
+    assert summary["trained_on"] == [records.device()] and f"trained on {records.device()}." in (folder / "table1.md").read_text()
     assert "SMOKE RUN" in (folder / "table1.md").read_text() and "| td3 |" in (folder / "table1.md").read_text()
     with open(folder / "table1.csv") as f:
         table = list(csv.DictReader(f))
@@ -87,6 +89,13 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, caps
     assert (second["trained"], second["skipped"]) == ([], ids)
     assert "done before, skipped" in capsys.readouterr().out
     assert {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()} == saved  # not written again
+
+    (folder / "table1.md").unlink()
+    with pytest.raises(SystemExit) as exit_info:  # --report: the outputs again from the saved cells, the missing ones named
+        sweep.main([a.replace("METHODS=td3", "METHODS=td3,ddpg") for a in args] + ["--report"])
+    assert exit_info.value.code == sweep.INCOMPLETE and "| td3 |" in (folder / "table1.md").read_text()
+    assert "--report: 2 cells not trained yet: empty-dense-ddpg-actor_lr=0.001, empty-dense-ddpg-actor_lr=0.003" in capsys.readouterr().out
+    assert {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()} == saved
 
     with pytest.raises(SystemExit) as exit_info:  # the same NAME with other settings: an error, nothing trained
         sweep.main([*args, "STEPS=1600"])
