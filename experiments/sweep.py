@@ -3,6 +3,7 @@
     python -m experiments.sweep [--quick] [NAME=table1] [METHODS=ddpg,a3c,td3,icm_td3,irm_td3]
         [SEEDS=5] [SCENES=static_maze] [REWARDS=dense,sparse] [OUT=results] [TRACE=3]
         [BOOTSTRAP=10000] [BUDGET_S=0] [STEPS=n] [NUM_ENVS=n] [EPISODES=n]
+        [DEVICES=0] [PARALLEL=seeds|envs] [--ray [ADDRESS]]
         [field=value ...] [field='v1|v2' ...] [env.field=value ...] [--help]
 
 Any training field (`python -m irm_nav.train --help`) or environment field (env.<field>) is
@@ -27,6 +28,14 @@ starts no program once that many seconds have passed since the sweep started, wr
 outputs of the cells done and exits with code 3: for machines that cut a command off after
 a time limit, rerun the same command until it exits with 0. A cell saved with other
 settings than the command's is an error (choose another NAME).
+
+Devices. DEVICES=n (0, the default: all of this host's) with PARALLEL=seeds (the default)
+splits each program's runs over n devices, each device running its share of the vmapped
+runs with no communication; per-seed results are those of the one-device run. With
+PARALLEL=envs every run's environments and replay buffer are split over the n devices
+instead (the training field `devices`: data parallel, see irm_nav/distributed.py, which
+also says why seeds is the default). --ray [ADDRESS] sends each program to a Ray cluster
+as one task (experiments/ray_sweep.py); the files and the resume are the same.
 
 Outputs in results/<NAME>/ (experiments/sweep_report.py): table1.md, table1.csv,
 fig5_steps_hist.png, fig6_timeouts.png, learning_curves.png, trajectories.png and
@@ -66,7 +75,7 @@ import jax
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import envs, records, train
+from irm_nav import distributed, envs, records, train
 from irm_nav.agents.common import Hyper
 from irm_nav.config import ConfigError, parse_key_values, replace_checked, require
 from irm_nav.evaluation import shortest_success_paths, summarize
@@ -96,6 +105,8 @@ class SweepConfig:
     bootstrap_reps: int = 10_000  # stratified bootstrap resamples of the IQM intervals
     budget_s: float = 0.0  # start no program after this many seconds (0: no limit)
     quick: bool = False  # the smoke-run sizing on the test preset
+    devices: int = 0  # devices of this host a program uses (0: all)
+    parallel: typing.Literal["seeds", "envs"] = "seeds"  # what is split over them: the runs, or each run's environments
     train_overrides: tuple[str, ...] = ()  # "field=value" or "field=v1|v2"; env fields as "env.field=value"
 
     def check(self) -> None:
@@ -109,13 +120,17 @@ class SweepConfig:
         require(self.trace_episodes >= 0, f"trace_episodes must be >= 0, got {self.trace_episodes}")
         require(self.bootstrap_reps >= 100, f"bootstrap_reps must be >= 100, got {self.bootstrap_reps}")
         require(self.budget_s >= 0, f"budget_s must be >= 0, got {self.budget_s}")
-        owned = {"algo": "METHODS", "env": "SCENES", "env.reward_mode": "REWARDS", "env_overrides": "env.<field>=value"}
+        require(self.devices >= 0, f"devices must be >= 0 (0: all of this host's), got {self.devices}")
+        owned = {"algo": "METHODS", "env": "SCENES", "env.reward_mode": "REWARDS", "env_overrides": "env.<field>=value", "devices": "DEVICES and PARALLEL=envs"}
         for item in self.train_overrides:
             field, sep, value = item.partition("=")
             require(bool(sep) and bool(value), f"override {item!r} must be field=value")
             require(field not in owned, f"set {field} with {owned.get(field)}, not {field}=")
             values = value.split("|")
             require(len(set(values)) == len(values), f"{field} lists a value twice: {value}")
+
+    def device_count(self) -> int:
+        return self.devices or jax.local_device_count()
 
 
 class Cell(NamedTuple):
@@ -161,7 +176,8 @@ def _train_config(sweep: SweepConfig, method: str, scene: str, reward_mode: str,
     train_fields = {k: v for k, v in fields.items() if not k.startswith("env.")}
     sizing = QUICK_SIZING if sweep.quick else GPU_SIZING
     preset = "test" if sweep.quick else "gpu"
-    return train.make_config(preset, **{**sizing, **train_fields}, algo=method, env=scene, env_overrides=env_items)
+    split_envs = {"devices": sweep.device_count()} if sweep.parallel == "envs" else {}
+    return train.make_config(preset, **{**sizing, **train_fields, **split_envs}, algo=method, env=scene, env_overrides=env_items)
 
 
 def seeds_of(sweep: SweepConfig, config: train.TrainConfig) -> list[int]:
@@ -182,10 +198,8 @@ def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, lab
     hypers = jax.tree.map(lambda *xs: jp.stack(xs), *(train.hyper_from_config(cell.config) for cell, _ in runs))
 
     t0 = time.perf_counter()
-    init = jax.jit(jax.vmap(trainer.init)).lower(keys, hypers).compile()
-    state_shape = jax.eval_shape(jax.vmap(trainer.init), keys, hypers)
-    chunk = jax.jit(jax.vmap(trainer.chunk), donate_argnums=0).lower(state_shape).compile()
-    evaluate = jax.jit(jax.vmap(train.make_evaluate(trainer, sweep.trace_episodes))).lower(state_shape).compile()
+    split_runs = sweep.device_count() if sweep.parallel == "seeds" else 1
+    init, chunk, evaluate = distributed.compile_runs(trainer, train.make_evaluate(trainer, sweep.trace_episodes), keys, hypers, split_runs)
     t1 = time.perf_counter()
 
     state = init(keys, hypers)
@@ -219,6 +233,7 @@ def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, lab
     program = {
         "cells": [cell.id for cell in cells],
         "runs": len(runs),
+        "devices": sweep.device_count(),
         "compile_s": t1 - t0,
         "train_s": t2 - t1,
         "eval_s": t3 - t2,
@@ -275,8 +290,10 @@ def is_done(sweep: SweepConfig, cell: Cell) -> bool:
         return False
     saved = json.loads(path.read_text())
     wanted = records.jsonable(train.config_to_json(cell.config))
-    if saved["config"] != wanted or saved["seeds"] != seeds_of(sweep, cell.config):
-        differ = sorted(k for k in wanted if saved["config"].get(k) != wanted[k]) or ["seeds"]
+    # a field added to TrainConfig since the cell was saved trained at its default (devices)
+    config = {**records.jsonable(train.config_to_json(train.TrainConfig())), **saved["config"]}
+    if config != wanted or saved["seeds"] != seeds_of(sweep, cell.config):
+        differ = sorted(k for k in wanted if config.get(k) != wanted[k]) or ["seeds"]
         raise ConfigError(f"{path} was trained with other settings ({', '.join(differ)}); choose another NAME or remove it")
     return True
 
@@ -314,18 +331,25 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
         trained += ids
     if left:
         print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
+    write_outputs(sweep, programs, time.perf_counter() - t_start)
+    return {"trained": trained, "skipped": skipped, "left": left}
+
+
+def write_outputs(sweep: SweepConfig, programs: list[list[Cell]], wall_s: float) -> None:
+    """The report files of all the cells saved so far."""
+    from experiments import sweep_report
+
     cells = [json.loads(cell_path(sweep, cell).read_text()) for program in programs for cell in program if cell_path(sweep, cell).is_file()]
     if cells:
-        written = sweep_report.write(Path(sweep.out) / sweep.name, sweep, cells, wall_s=time.perf_counter() - t_start)
+        written = sweep_report.write(Path(sweep.out) / sweep.name, sweep, cells, wall_s=wall_s)
         print(f"wrote {', '.join(p.name for p in written)} in {Path(sweep.out) / sweep.name}")
-    return {"trained": trained, "skipped": skipped, "left": left}
 
 
 # -- command line ---------------------------------------------------------------------------
 
 _OPTIONS = {
     "NAME": "name", "METHODS": "methods", "SEEDS": "seeds", "SCENES": "scenes", "REWARDS": "reward_modes", "OUT": "out",
-    "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s",
+    "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s", "DEVICES": "devices", "PARALLEL": "parallel",
 }
 _TRAIN_ALIASES = {"STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "EPISODES": "eval_episodes"}
 
@@ -334,7 +358,7 @@ def parse_args(argv: list[str]) -> SweepConfig:
     flags = [a for a in argv if a.startswith("--")]
     unknown = [f for f in flags if f not in ("--quick", "--help")]
     if unknown:
-        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --quick, --help")
+        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --quick, --help, --ray [ADDRESS]")
     options, overrides = {}, []
     for key, value in parse_key_values([a for a in argv if not a.startswith("--")]).items():
         if key in _OPTIONS:
@@ -347,16 +371,31 @@ def parse_args(argv: list[str]) -> SweepConfig:
     return replace_checked(SweepConfig(), **{**(QUICK if quick else {}), **options}, quick=quick, train_overrides=tuple(overrides))
 
 
+def split_ray_flag(argv: list[str]) -> tuple[list[str], bool, str | None]:
+    """(argv without `--ray [ADDRESS]`, whether --ray was given, ADDRESS or None)."""
+    if "--ray" not in argv:
+        return argv, False, None
+    i = argv.index("--ray")
+    given = i + 1 < len(argv) and "=" not in argv[i + 1] and not argv[i + 1].startswith("--")
+    return argv[:i] + argv[i + 1 + given :], True, argv[i + 1] if given else None
+
+
 def main(argv: list[str]) -> dict:
     if "--help" in argv:
         print(__doc__)
         return {}
     try:
+        argv, use_ray, address = split_ray_flag(argv)
         sweep = parse_args(argv)
         programs = plan(sweep)
         print(f"sweep {sweep.name}{' (SMOKE RUN: --quick)' if sweep.quick else ''}: {sum(map(len, programs))} cells in "
               f"{len(programs)} programs, {sweep.seeds} seeds each, device {records.device()}", flush=True)
-        result = run(sweep)
+        if use_ray:
+            from experiments import ray_sweep
+
+            result = ray_sweep.run(sweep, address)
+        else:
+            result = run(sweep)
     except (ConfigError, ImportError) as error:
         print(f"error: {error}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -10,8 +10,12 @@ from tensorboardX import SummaryWriter
 
 
 class Logger:
-    def __init__(self, run_dir: Path):
-        self.dir = Path(run_dir)
+    """`enabled=False` writes nothing: the other processes of a multi-host run."""
+
+    def __init__(self, run_dir: Path, enabled: bool = True):
+        self.dir, self.enabled = Path(run_dir), enabled
+        if not enabled:
+            return
         self.tb = SummaryWriter(str(self.dir / "tb"))
         self.csv_path = self.dir / "metrics.csv"
         self._columns = None
@@ -20,6 +24,8 @@ class Logger:
                 self._columns = next(csv.reader(f), None)
 
     def write(self, step: int, scalars: dict) -> None:
+        if not self.enabled:
+            return
         for key, value in scalars.items():
             if isinstance(value, (int, float)) and math.isfinite(value):
                 self.tb.add_scalar(key, value, step)
@@ -33,4 +39,5 @@ class Logger:
         self.tb.flush()
 
     def close(self) -> None:
-        self.tb.close()
+        if self.enabled:
+            self.tb.close()

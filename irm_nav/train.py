@@ -12,8 +12,11 @@ Outline
                        start/goal pairs every `eval_every_calls` and at the end.
 
     python -m irm_nav.train ENV=static_maze ALGO=irm_td3 SEED=0 STEPS=... NUM_ENVS=...
-        PRESET=gpu|cpu|paper|test OUT=runs [RUN=name] [field=value ...] [env.field=value ...]
-        [--resume] [--help]
+        PRESET=gpu|cpu|paper|test OUT=runs [RUN=name] [DEVICES=n] [field=value ...]
+        [env.field=value ...] [--resume] [--help]
+
+With DEVICES=n > 1, `make_train` returns the data-parallel trainer of irm_nav.distributed:
+the same functions over n devices, environments and replay buffer split among them.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from typing import Literal, NamedTuple
 import jax
 from jax import numpy as jp
 
-from irm_nav import envs, records
+from irm_nav import envs, multihost, records
 from irm_nav.agents import make_agent
 from irm_nav.agents.common import Hyper
 from irm_nav.checkpoint import Checkpointer, load_config, save_config
@@ -88,9 +91,12 @@ class TrainConfig:
     eval_every_calls: int = 25  # 0: evaluate only at the end
     target_success: float = 0.0  # stop once held-out success reaches this (0: train the full budget)
     checkpoint_every_s: float = 120.0
+    # data-parallel training (irm_nav.distributed): environments, batch and replay buffer
+    # split evenly over this many devices, gradients averaged; 1 runs on one device
+    devices: int = 1
 
     def check(self) -> None:
-        for name in ("total_env_steps", "num_envs", "batch_size", "updates_per_step", "buffer_size", "iterations_per_call", "eval_episodes"):
+        for name in ("total_env_steps", "num_envs", "batch_size", "updates_per_step", "buffer_size", "iterations_per_call", "eval_episodes", "devices"):
             require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         require(self.env in envs.names(), f"unknown environment {self.env!r}; choose one of: {', '.join(envs.names())}")
         require(self.batch_size <= self.buffer_size, f"batch_size ({self.batch_size}) must not exceed buffer_size ({self.buffer_size})")
@@ -98,6 +104,9 @@ class TrainConfig:
             self.num_envs <= self.buffer_size,
             f"num_envs ({self.num_envs}) must not exceed buffer_size ({self.buffer_size}): one step must fit",
         )
+        for name in ("num_envs", "batch_size", "buffer_size"):
+            value = getattr(self, name)
+            require(value % self.devices == 0, f"{name} ({value}) must be a multiple of devices ({self.devices}): each device takes an equal share")
         require(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
         require(len(self.hidden) >= 1 and min(self.hidden) >= 1, f"hidden must list positive layer sizes, got {self.hidden}")
         require(self.policy_delay >= 1, f"policy_delay must be >= 1, got {self.policy_delay}")
@@ -182,10 +191,17 @@ def steps_per_call(config: TrainConfig) -> int:
     return config.num_envs * config.iterations_per_call * (config.a3c_n_steps if config.algo == "a3c" else 1)
 
 
-def make_train(config: TrainConfig, env: envs.NavEnv | None = None) -> Trainer:
+def make_train(config: TrainConfig, env: envs.NavEnv | None = None, axis_name: str | None = None) -> Trainer:
+    """The trainer of `config`; data-parallel over `config.devices` devices when > 1.
+    `axis_name` builds one device's share of that (for irm_nav.distributed): functions of
+    one device's state whose collectives run over the mesh axis of that name."""
     config.check()
     env = env or make_env(config)
-    agent = make_agent(config.algo, config, env)
+    if config.devices > 1 and axis_name is None:
+        from irm_nav import distributed  # it builds on this module
+
+        return distributed.data_parallel(config, env)
+    agent = make_agent(config.algo, config, env, axis_name)
     num_calls = max(1, math.ceil(config.total_env_steps / steps_per_call(config)))
 
     def init(key, hyper=None):
@@ -300,7 +316,9 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
     elif (run_dir / "checkpoints").exists():
         raise ConfigError(f"{run_dir} already holds a run; pass --resume to continue it, or choose another OUT/RUN")
     trainer = make_train(config)
-    save_config(run_dir, config_to_json(config))
+    primary = multihost.is_primary()  # with several hosts one process writes the logs (orbax coordinates the checkpoints)
+    if primary:
+        save_config(run_dir, config_to_json(config))
     checkpointer = Checkpointer(run_dir)
     t_start = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.PRNGKey(config.seed))
@@ -311,8 +329,8 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         print(f"resumed {run_dir} after call {calls_done} ({int(state.env_steps):,} env steps)")
     chunk = jax.jit(trainer.chunk, donate_argnums=0)
     evaluate = make_evaluate(trainer)
-    logger = Logger(run_dir)
-    bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not progress, unit="call", dynamic_ncols=True)
+    logger = Logger(run_dir, enabled=primary)
+    bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not (progress and primary), unit="call", dynamic_ncols=True)
     last_save = time.perf_counter()
     reached_target_s = None
     eval_summary = {}
@@ -362,7 +380,8 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         "eval": eval_summary,
         "device": records.device(),
     }
-    records.write_json(run_dir / "summary.json", result)
+    if primary:
+        records.write_json(run_dir / "summary.json", result)
     print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s; held-out success {eval_summary['success_rate']:.3f} "
           f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes); logs in {run_dir}")
     return result
@@ -370,12 +389,14 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
 
 # -- command line -----------------------------------------------------------------------
 
-_ALIASES = {"ENV": "env", "ALGO": "algo", "SEED": "seed", "STEPS": "total_env_steps", "NUM_ENVS": "num_envs"}
+_ALIASES = {"ENV": "env", "ALGO": "algo", "SEED": "seed", "STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "DEVICES": "devices"}
 
 USAGE = """usage: python -m irm_nav.train [KEY=VALUE ...] [--resume] [--help]
 
   ENV=static_maze  ALGO=irm_td3  SEED=0  STEPS=<total env steps>  NUM_ENVS=<n>
   PRESET=gpu|cpu|paper|test (default: gpu on a GPU, cpu otherwise)  OUT=runs  RUN=<name>
+  DEVICES=<n>  split the environments and replay buffer over n devices (data parallel;
+             over several hosts, n counts all their devices: see the README, Scaling out)
   any training field by name (below), and environment fields as env.<field>=value
   --resume   continue OUT/RUN from its last checkpoint (with its saved config)
 
@@ -409,6 +430,7 @@ def main(argv: list[str]) -> None:
         print(describe(TrainConfig()))
         return
     try:
+        multihost.initialize()  # before anything touches a device; only for a launch of several processes
         config, options = parse_args(argv)
         print(f"{config.algo} on {config.env}: {config.num_envs} envs, {config.total_env_steps:,} env steps, "
               f"device {jax.devices()[0].platform}", flush=True)

@@ -1,8 +1,11 @@
-"""Agents by name: `make_agent(name, config, env)`.
+"""Agents by name: `make_agent(name, config, env, axis_name=None)`.
 
 Every agent has `init(key, hyper) -> state`, `iteration(state) -> (state, metrics)` (one
 vectorised environment step, or `a3c_n_steps` of them, plus its gradient updates) and
-`policy(state) -> (obs -> action)`, the deterministic policy used for evaluation.
+`policy(state) -> (obs -> action)`, the deterministic policy used for evaluation, and
+`device_local(state)`: which leaves of a state each device holds its own of in
+data-parallel training (True; the rest are the same on every device). `axis_name` names
+the mesh axis of that training (`irm_nav.distributed`); None builds the one-device agent.
 """
 
 from __future__ import annotations
@@ -20,10 +23,10 @@ ALGORITHMS = {
 }
 
 
-def make_agent(name: str, config, env):
+def make_agent(name: str, config, env, axis_name: str | None = None):
     spec = ALGORITHMS[name]
     if isinstance(spec, a3c.A3CSpec):
-        return a3c.A3CAgent(spec, config, env)
+        return a3c.A3CAgent(spec, config, env, axis_name)
     if spec.learner.heads == 2:  # the TD3 family takes its delay from the config; DDPG has none
         spec = spec._replace(learner=spec.learner._replace(policy_delay=config.policy_delay))
-    return OffPolicyAgent(spec, config, env)
+    return OffPolicyAgent(spec, config, env, axis_name)

@@ -5,6 +5,10 @@ on CPUs; with N environments stepped together the update is the same, without st
 One iteration: `a3c_n_steps` steps of all N environments with the Gaussian policy
 (tanh-squashed), n-step returns bootstrapped from V (also at timeouts), one Adam step on
 policy-gradient + value + entropy losses.
+
+Data-parallel (a mesh axis name): each of `config.devices` devices rolls out
+num_envs / devices environments and the gradients are averaged over the devices, which
+is the gradient of the loss over all environments (equal shares); parameters stay equal.
 """
 
 from __future__ import annotations
@@ -16,8 +20,9 @@ import optax
 from flax import struct
 from jax import numpy as jp
 
+from irm_nav import collectives
 from irm_nav.agents import losses
-from irm_nav.agents.common import Hyper, episode_metrics
+from irm_nav.agents.common import Hyper, episode_metrics, marked
 from irm_nav.agents.networks import GaussianPolicy, Value
 from irm_nav.agents.td3 import adam
 from irm_nav.envs.wrappers import AutoReset
@@ -40,10 +45,10 @@ class A3CState:
 
 
 class A3CAgent:
-    def __init__(self, spec: A3CSpec, config, env):
-        self.spec, self.config = spec, config
+    def __init__(self, spec: A3CSpec, config, env, axis_name: str | None = None):
+        self.spec, self.config, self.axis_name = spec, config, axis_name
         self.env = AutoReset(env)
-        self.num_envs = config.num_envs
+        self.num_envs = config.num_envs // (config.devices if axis_name else 1)  # this device's
         self.policy_net = GaussianPolicy(tuple(config.hidden), env.action_size)
         self.value_net = Value(tuple(config.hidden))
         self.obs_size = env.observation_size
@@ -57,7 +62,7 @@ class A3CAgent:
         params = {"policy": self.policy_net.init(k_policy, obs), "value": self.value_net.init(k_value, obs)}
         zeros = jp.zeros(self.num_envs)
         return A3CState(
-            env_state=jax.vmap(self.env.reset)(jax.random.split(k_env, self.num_envs)),
+            env_state=jax.vmap(self.env.reset)(jax.random.split(collectives.own_key(k_env, self.axis_name), self.num_envs)),
             params=params,
             opt=self._optimizer(hyper.a3c_lr).init(params),
             hyper=hyper,
@@ -67,6 +72,11 @@ class A3CAgent:
             episode_intrinsic=zeros,
         )
 
+    def device_local(self, state: A3CState) -> A3CState:
+        """True where each device holds its own leaves in data-parallel training: its
+        environments and their episodes."""
+        return marked(state, False).replace(env_state=marked(state.env_state, True), episode_return=True, episode_intrinsic=True)
+
     def policy(self, state: A3CState):
         """The deterministic policy tanh(mean), for evaluation: obs -> action."""
         params = state.params["policy"]
@@ -75,6 +85,7 @@ class A3CAgent:
     def iteration(self, state: A3CState) -> tuple[A3CState, dict]:
         cfg, h = self.config, state.hyper
         rng, k_rollout = jax.random.split(state.rng)
+        k_rollout = collectives.own_key(k_rollout, self.axis_name)
 
         def env_step(carry, key):
             env_state, episode_return, episode_intrinsic = carry
@@ -98,17 +109,17 @@ class A3CAgent:
         (loss, parts), grads = jax.value_and_grad(losses.a2c_loss, has_aux=True)(
             state.params, self.policy_net.apply, self.value_net.apply, flat(obs), flat(u), flat(returns), h.value_coef, h.entropy_coef
         )
-        updates, opt = self._optimizer(h.a3c_lr).update(grads, state.opt, state.params)
+        updates, opt = self._optimizer(h.a3c_lr).update(collectives.mean(grads, self.axis_name), state.opt, state.params)
         params = optax.apply_updates(state.params, updates)
-        metrics = {k: jp.sum(v) for k, v in step_metrics.items()}
-        metrics.update({f"update/{k}": v for k, v in parts.items()})
-        metrics.update({"update/loss/a3c": loss, "count/updates": jp.ones(()), "count/update_iterations": jp.ones(())})
+        metrics = collectives.total({k: jp.sum(v) for k, v in step_metrics.items()}, self.axis_name)
+        metrics.update(collectives.mean({f"update/{k}": v for k, v in {**parts, "loss/a3c": loss}.items()}, self.axis_name))
+        metrics.update({"count/updates": jp.ones(()), "count/update_iterations": jp.ones(())})
         new_state = state.replace(
             env_state=env_state,
             params=params,
             opt=opt,
             rng=rng,
-            env_steps=state.env_steps + cfg.a3c_n_steps * self.num_envs,
+            env_steps=state.env_steps + cfg.a3c_n_steps * cfg.num_envs,  # all devices' environments
             episode_return=episode_return,
             episode_intrinsic=episode_intrinsic,
         )

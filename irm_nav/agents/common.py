@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 from jax import numpy as jp
 
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
@@ -61,3 +62,8 @@ def episode_metrics(env_state, reward, intrinsic, episode_return, episode_intrin
     }
     keep = 1.0 - done
     return episode_return * keep, episode_intrinsic * keep, metrics
+
+
+def marked(tree, flag: bool):
+    """`tree` with every leaf replaced by `flag`: for the agents' `device_local`."""
+    return jax.tree.map(lambda _: flag, tree)

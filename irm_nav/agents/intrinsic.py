@@ -17,6 +17,8 @@
   as its inputs, so the average keeps r_irm on the scale of one signal and the weight
   `intrinsic_weight` means the same for `icm_td3` and `irm_td3`. The paper does not give
   its formula in a form we could copy; this is our choice, stated here.
+- Data-parallel training (a mesh axis name): statistics and gradients are averaged over
+  the devices, so the normalisers and both modules stay equal on every device.
 - Episodic: the discounted intrinsic return restarts at every episode end, and in the
   agents' targets intrinsic reward is cut at terminals like the external one.
 """
@@ -31,6 +33,7 @@ import optax
 from flax import struct
 from jax import numpy as jp
 
+from irm_nav import collectives
 from irm_nav.agents import losses
 from irm_nav.agents.networks import MLP
 
@@ -48,9 +51,12 @@ class RunningMeanStd(NamedTuple):
     def create(cls, shape=()) -> "RunningMeanStd":
         return cls(jp.zeros(shape), jp.ones(shape), jp.full((), 1e-4))
 
-    def update(self, batch: jp.ndarray) -> "RunningMeanStd":
+    def update(self, batch: jp.ndarray, axis_name: str | None = None) -> "RunningMeanStd":
+        """Adds `batch`; with an axis name, the batches of all devices (of equal size)."""
         batch = batch.reshape(-1, *self.mean.shape)
-        b_mean, b_var, b_count = jp.mean(batch, axis=0), jp.var(batch, axis=0), batch.shape[0]
+        b_mean = collectives.mean(jp.mean(batch, axis=0), axis_name)
+        b_var = collectives.mean(jp.mean(jp.square(batch - b_mean), axis=0), axis_name)
+        b_count = collectives.total(batch.shape[0], axis_name)
         total = self.count + b_count
         delta = b_mean - self.mean
         mean = self.mean + delta * b_count / total
@@ -113,8 +119,8 @@ class IntrinsicHyper(NamedTuple):
 class Intrinsic:
     """Builds, rewards and trains the ICM and/or REM of one agent."""
 
-    def __init__(self, config: IntrinsicConfig, obs_size: int, action_size: int):
-        self.config = config
+    def __init__(self, config: IntrinsicConfig, obs_size: int, action_size: int, axis_name: str | None = None):
+        self.config, self.axis_name = config, axis_name
         self.obs_size, self.action_size = obs_size, action_size
         self.icm = ICM(config.hidden, config.features, action_size)
         # predictor and target share one architecture; only their (random) initial params differ
@@ -161,13 +167,14 @@ class Intrinsic:
         icm, rem = self.raw_rewards(state, obs, action, next_obs, hyper.eta)
         icm_return = state.icm_return * hyper.gamma + icm
         rem_return = state.rem_return * hyper.gamma + rem
-        icm_rms, rem_rms = state.icm_return_rms.update(icm_return), state.rem_return_rms.update(rem_return)
+        icm_rms = state.icm_return_rms.update(icm_return, self.axis_name)
+        rem_rms = state.rem_return_rms.update(rem_return, self.axis_name)
         icm_hat = icm / jp.sqrt(icm_rms.var + 1e-8)
         rem_hat = rem / jp.sqrt(rem_rms.var + 1e-8)
         reward = self.combine(icm_hat, rem_hat)
         alive = 1.0 - done  # the intrinsic return stops accumulating at the episode's end
         state = state.replace(
-            obs_rms=state.obs_rms.update(next_obs),
+            obs_rms=state.obs_rms.update(next_obs, self.axis_name),
             icm_return_rms=icm_rms,
             rem_return_rms=rem_rms,
             icm_return=icm_return * alive,
@@ -189,12 +196,12 @@ class Intrinsic:
             (loss, parts), grads = jax.value_and_grad(losses.icm_loss, has_aux=True)(
                 state.icm_params, self.icm.apply, norm_obs, action, norm_next, hyper.beta
             )
-            updates, icm_opt = opt.update(grads, state.icm_opt)
+            updates, icm_opt = opt.update(collectives.mean(grads, self.axis_name), state.icm_opt)
             state = state.replace(icm_params=optax.apply_updates(state.icm_params, updates), icm_opt=icm_opt)
             metrics.update({"loss/icm": loss, **parts})
         if self.config.use_rem:
             loss, grads = jax.value_and_grad(losses.rem_loss)(state.rem_params, state.rem_target, self.rem.apply, norm_next)
-            updates, rem_opt = opt.update(grads, state.rem_opt)
+            updates, rem_opt = opt.update(collectives.mean(grads, self.axis_name), state.rem_opt)
             state = state.replace(rem_params=optax.apply_updates(state.rem_params, updates), rem_opt=rem_opt)
             metrics["loss/rem"] = loss
         return state, metrics

@@ -6,6 +6,13 @@ One iteration, all inside jit:
   -> fold the last `n_step` steps of each environment into one n-step transition and add
   the N of them to the replay buffer -> `updates_per_step` gradient updates of TD3 (and of
   ICM / REM, on single steps) on batches of `batch_size`, sampled at once and scanned.
+
+Data-parallel (built with a mesh axis name by `irm_nav.distributed`): each of
+`config.devices` devices steps num_envs / devices environments into its own replay shard
+of buffer_size / devices and samples batch_size / devices from it; the learners average
+their gradients over the devices, so parameters stay equal everywhere and each update
+follows the gradient of a batch of batch_size. Counts and metrics are summed or averaged
+over the devices, so every device reports the same, whole-run figures.
 """
 
 from __future__ import annotations
@@ -16,7 +23,8 @@ import jax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav.agents.common import Hyper, episode_metrics, linear_schedule
+from irm_nav import collectives
+from irm_nav.agents.common import Hyper, episode_metrics, linear_schedule, marked
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper, IntrinsicState
 from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec, LearnerState
 from irm_nav.envs.wrappers import AutoReset
@@ -53,30 +61,32 @@ def intrinsic_hyper(h: Hyper) -> IntrinsicHyper:
 
 
 class OffPolicyAgent:
-    def __init__(self, spec: OffPolicySpec, config, env):
-        self.spec, self.config = spec, config
+    def __init__(self, spec: OffPolicySpec, config, env, axis_name: str | None = None):
+        self.spec, self.config, self.axis_name = spec, config, axis_name
         self.env = AutoReset(env)
-        self.num_envs = config.num_envs
+        shards = config.devices if axis_name else 1
+        self.num_envs, self.batch_size = config.num_envs // shards, config.batch_size // shards  # this device's
         obs_size, action_size = env.observation_size, env.action_size
-        self.learner = TD3(spec.learner, tuple(config.hidden), obs_size, action_size)
+        self.learner = TD3(spec.learner, tuple(config.hidden), obs_size, action_size, axis_name)
         self.intrinsic = None
         if spec.use_icm or spec.use_rem:
             self.intrinsic = Intrinsic(
                 IntrinsicConfig(spec.use_icm, spec.use_rem, tuple(config.intrinsic_hidden), config.intrinsic_features),
                 obs_size,
                 action_size,
+                axis_name,
             )
-        sample = config.updates_per_step * config.batch_size
-        self.buffer = make_buffer(config.buffer_size, sample, min_size=config.batch_size)
+        sample = config.updates_per_step * self.batch_size
+        self.buffer = make_buffer(config.buffer_size // shards, sample, min_size=self.batch_size)
         self._example = example_transition(obs_size, action_size)
 
     def init(self, key: jax.Array, hyper: Hyper) -> OffPolicyState:
         k_env, k_learner, k_intrinsic, k_next = jax.random.split(key, 4)
-        env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, self.num_envs))
+        env_state = jax.vmap(self.env.reset)(jax.random.split(collectives.own_key(k_env, self.axis_name), self.num_envs))
         intrinsic = None
         if self.intrinsic is not None:
             intrinsic = self.intrinsic.init(k_intrinsic, self.num_envs, intrinsic_hyper(hyper))
-            intrinsic = intrinsic.replace(obs_rms=intrinsic.obs_rms.update(env_state.obs))
+            intrinsic = intrinsic.replace(obs_rms=intrinsic.obs_rms.update(env_state.obs, self.axis_name))
         zeros = jp.zeros(self.num_envs)
         window = jax.tree.map(lambda x: jp.zeros((self.config.n_step, self.num_envs, *x.shape), x.dtype), self._example)
         return OffPolicyState(
@@ -93,6 +103,21 @@ class OffPolicyAgent:
             episode_intrinsic=zeros,
         )
 
+    def device_local(self, state: OffPolicyState) -> OffPolicyState:
+        """True where each device holds its own leaves in data-parallel training: its
+        environments, their episodes and n-step windows, its replay shard."""
+        local = marked(state, False).replace(
+            env_state=marked(state.env_state, True),
+            buffer=marked(state.buffer, True),
+            window=marked(state.window, True),
+            window_done=True,
+            episode_return=True,
+            episode_intrinsic=True,
+        )
+        if state.intrinsic is not None:
+            local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True))
+        return local
+
     def policy(self, state: OffPolicyState):
         """The deterministic policy (no exploration noise), for evaluation: obs -> action."""
         params = state.learner.actor
@@ -100,7 +125,8 @@ class OffPolicyAgent:
 
     def iteration(self, state: OffPolicyState) -> tuple[OffPolicyState, dict]:
         cfg, h = self.config, state.hyper
-        rng, k_noise, k_random, k_sample, k_update = jax.random.split(state.rng, 5)
+        rng, *keys = jax.random.split(state.rng, 5)
+        k_noise, k_random, k_sample, k_update = (collectives.own_key(k, self.axis_name) for k in keys)
         obs = state.env_state.obs
         sigma = linear_schedule(h.expl_noise_start, h.expl_noise_end, state.env_steps, cfg.expl_noise_decay_steps)
         noisy = jp.clip(self.learner.act(state.learner, obs) + sigma * jax.random.normal(k_noise, (self.num_envs, 2)), -1.0, 1.0)
@@ -120,22 +146,27 @@ class OffPolicyAgent:
         push = lambda w, x: jp.concatenate([w[1:], x[None]], axis=0)
         window = jax.tree.map(push, state.window, single)
         window_done = push(state.window_done, done)
-        env_steps = state.env_steps + self.num_envs
+        env_steps = state.env_steps + cfg.num_envs  # all devices' environments
         buffer = jax.lax.cond(  # the first n - 1 iterations have no full window yet
-            env_steps >= cfg.n_step * self.num_envs,
+            env_steps >= cfg.n_step * cfg.num_envs,
             lambda: self.buffer.add(state.buffer, n_step(window, window_done, h.discount)),
             lambda: state.buffer,
         )
 
         learner, intrinsic, update_metrics = jax.lax.cond(
-            (env_steps >= cfg.learning_starts) & self.buffer.can_sample(buffer),  # holds a batch
+            (env_steps >= cfg.learning_starts) & collectives.every(self.buffer.can_sample(buffer), self.axis_name),  # holds a batch
             lambda: self._updates(state.learner, intrinsic, buffer, h, k_sample, k_update),
             lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h)),
         )
         episode_return, episode_intrinsic, episode = episode_metrics(
             env_state, env_state.reward, reward_int, state.episode_return, state.episode_intrinsic
         )
-        metrics = {**metrics, **episode, **update_metrics, "explore/sigma": sigma}
+        metrics = {
+            **collectives.mean(metrics, self.axis_name),
+            **collectives.total(episode, self.axis_name),
+            **update_metrics,
+            "explore/sigma": sigma,
+        }
         new_state = state.replace(
             env_state=env_state,
             learner=learner,
@@ -154,7 +185,7 @@ class OffPolicyAgent:
         """`updates_per_step` updates on batches sampled together and scanned over."""
         cfg = self.config
         sample = self.buffer.sample(buffer, k_sample).experience
-        batches = jax.tree.map(lambda x: x.reshape(cfg.updates_per_step, cfg.batch_size, *x.shape[1:]), sample)
+        batches = jax.tree.map(lambda x: x.reshape(cfg.updates_per_step, self.batch_size, *x.shape[1:]), sample)
 
         def one(carry, inputs):
             learner, intrinsic = carry
@@ -167,7 +198,7 @@ class OffPolicyAgent:
 
         keys = jax.random.split(k_update, cfg.updates_per_step)
         (learner, intrinsic), metrics = jax.lax.scan(one, (learner, intrinsic), (batches, keys))
-        metrics = {f"update/{k}": jp.mean(v) for k, v in metrics.items()}
+        metrics = collectives.mean({f"update/{k}": jp.mean(v) for k, v in metrics.items()}, self.axis_name)
         metrics["count/updates"] = jp.asarray(cfg.updates_per_step, jp.float32)
         metrics["count/update_iterations"] = jp.ones(())
         return learner, intrinsic, metrics

@@ -2,7 +2,9 @@
 smoothing, delayed actor and target updates. With one critic head, no smoothing and no
 delay the same learner is DDPG (see ddpg.py).
 
-`update` is a pure (state, batch) -> (state, metrics) function.
+`update` is a pure (state, batch) -> (state, metrics) function. Built with a mesh axis name
+(data-parallel training), it averages its gradients over the devices, so every device
+applies the gradient of the whole batch and the parameters stay equal everywhere.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import optax
 from flax import struct
 from jax import numpy as jp
 
+from irm_nav import collectives
 from irm_nav.agents import losses
 from irm_nav.agents.networks import Actor, Critic
 from irm_nav.replay import Transition
@@ -55,8 +58,8 @@ def adam(lr) -> optax.GradientTransformation:
 
 
 class TD3:
-    def __init__(self, spec: LearnerSpec, hidden: tuple[int, ...], obs_size: int, action_size: int):
-        self.spec = spec
+    def __init__(self, spec: LearnerSpec, hidden: tuple[int, ...], obs_size: int, action_size: int, axis_name: str | None = None):
+        self.spec, self.axis_name = spec, axis_name
         self.actor = Actor(hidden, action_size)
         self.critic = Critic(hidden, spec.heads)
         self.obs_size, self.action_size = obs_size, action_size
@@ -90,12 +93,14 @@ class TD3:
         (critic_loss, q), grads = jax.value_and_grad(losses.critic_loss, has_aux=True)(
             state.critic, self.critic.apply, batch.obs, batch.action, target
         )
+        grads = collectives.mean(grads, self.axis_name)
         updates, critic_opt = adam(hyper.critic_lr).update(grads, state.critic_opt)
         critic = optax.apply_updates(state.critic, updates)
         critic_updates = state.critic_updates + 1
 
         def actor_and_targets(_):
             actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor.apply, critic, self.critic.apply, batch.obs)
+            grads = collectives.mean(grads, self.axis_name)
             updates, actor_opt = adam(hyper.actor_lr).update(grads, state.actor_opt)
             actor = optax.apply_updates(state.actor, updates)
             targets = (losses.polyak(state.target_actor, actor, hyper.tau), losses.polyak(state.target_critic, critic, hyper.tau))

@@ -1,0 +1,116 @@
+"""python -m experiments.sweep --ray: a 2-cell quick sweep on a local Ray instance writes the
+cells of a local run of the same cells, though a worker dies mid-cell; a rerun keeps them."""
+
+import json
+from pathlib import Path
+
+import jax
+import pytest
+import ray
+
+from experiments import ray_sweep, sweep
+from tests.test_sweep import FILES
+
+# Ray starts its processes with fork + exec, which JAX warns about (there is no deadlock:
+# exec follows at once)
+pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
+
+# One program of two cells (two actor learning rates) x 2 seeds: the program of
+# tests/test_sweep.py, so the session compiles it once (the compilation cache of
+# tests/conftest.py, which the Ray workers share).
+ARGS = ["--quick", "NAME=ray", "METHODS=td3", "SCENES=empty", "actor_lr=0.001|0.003", "env.max_steps=30", "STEPS=800",
+        "EPISODES=12", "TRACE=2", "BOOTSTRAP=100"]
+IDS = ["empty-dense-td3-actor_lr=0.001", "empty-dense-td3-actor_lr=0.003"]
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def read_cells(out: Path) -> dict:
+    return {i: json.loads((out / "ray" / "cells" / f"{i}.json").read_text()) for i in IDS}
+
+
+def results(cell: dict) -> dict:
+    """What a cell says about training and testing: all but timings and the machine."""
+    return {k: v for k, v in cell.items() if k not in ("program", "device", "versions")}
+
+
+@pytest.fixture(scope="module")
+def local_cells(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local")
+    assert sweep.main([*ARGS, f"OUT={out}"])["trained"] == IDS
+    return read_cells(out)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A local Ray instance of 2 CPUs whose first worker to finish a program dies before
+    returning it; yields the file in which that worker left its cell ids."""
+    died = tmp_path_factory.mktemp("hook") / "died"
+    env_vars = {
+        "JAX_PLATFORMS": "cpu",
+        "PYTHONPATH": str(ROOT),
+        "JAX_COMPILATION_CACHE_DIR": jax.config.jax_compilation_cache_dir,
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": str(jax.config.jax_persistent_cache_min_compile_time_secs),
+        ray_sweep.DIE_ONCE: str(died),
+    }
+    ray.init(num_cpus=2, include_dashboard=False, runtime_env={"env_vars": env_vars})
+    yield died
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def ray_out(cluster, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ray")
+    result = sweep.main([*ARGS, f"OUT={out}", "--ray"])
+    return out, result
+
+
+def test_ray_sweep_writes_the_cells_of_a_local_run_though_a_worker_dies(local_cells, cluster, ray_out):
+    out, result = ray_out
+    assert (result["trained"], result["skipped"], result["left"]) == (IDS, [], [])
+    assert cluster.read_text().split() == IDS  # the worker exited before returning the trained cells; Ray ran the task again
+    cells = read_cells(out)
+    for i in IDS:
+        assert results(cells[i]) == results(local_cells[i]), i
+        assert cells[i]["program"]["cells"] == IDS and cells[i]["program"]["runs"] == 4
+    for name in FILES:
+        assert (out / "ray" / name).stat().st_size > 0, name
+
+
+def test_a_ray_rerun_keeps_the_saved_cells_and_sends_nothing(ray_out, capsys):
+    out, _ = ray_out
+    folder = out / "ray" / "cells"
+    saved = {path.name: path.stat().st_mtime_ns for path in folder.iterdir()}
+    capsys.readouterr()
+    again = sweep.main([*ARGS, f"OUT={out}", "--ray"])
+    assert (again["trained"], again["skipped"]) == ([], IDS)
+    printed = capsys.readouterr().out
+    assert "done before, skipped" in printed and "sent 0 programs to Ray" in printed
+    assert {path.name: path.stat().st_mtime_ns for path in folder.iterdir()} == saved
+
+
+class FakeRay:
+    def __init__(self, gpus: int, node_cpus: list[int]):
+        self.gpus, self.node_cpus = gpus, node_cpus
+
+    def cluster_resources(self):
+        return {"GPU": self.gpus, "CPU": sum(self.node_cpus)}
+
+    def nodes(self):
+        return [{"Alive": True, "Resources": {"CPU": c}} for c in self.node_cpus] + [{"Alive": False, "Resources": {"CPU": 1}}]
+
+
+def test_tasks_ask_for_gpus_where_there_are_some_else_for_a_whole_node():
+    assert ray_sweep.task_resources(FakeRay(gpus=8, node_cpus=[32, 32]), devices=1) == {"num_gpus": 1}
+    assert ray_sweep.task_resources(FakeRay(gpus=8, node_cpus=[32, 32]), devices=4) == {"num_gpus": 4}
+    assert ray_sweep.task_resources(FakeRay(gpus=0, node_cpus=[0, 16, 8]), devices=1) == {"num_cpus": 8}  # a head without CPUs runs no task
+
+
+def test_ray_flag_and_its_errors(capsys):
+    assert sweep.split_ray_flag(["--quick", "--ray", "10.0.0.1:6379", "SEEDS=2"]) == (["--quick", "SEEDS=2"], True, "10.0.0.1:6379")
+    assert sweep.split_ray_flag(["--ray", "SEEDS=2"]) == (["SEEDS=2"], True, None)
+    assert sweep.split_ray_flag(["SEEDS=2"]) == (["SEEDS=2"], False, None)
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--quick", "BUDGET_S=60", "--ray"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "BUDGET_S does not apply with --ray" in err and "\n" not in err
