@@ -20,7 +20,12 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@
 
-test: install
+# the tests also run a sweep on a local Ray instance (the `distributed` extra)
+$(VENV)/.installed-distributed: $(VENV)/.installed
+	$(PY) -m pip install -q -e '.[test,distributed]'
+	touch $@
+
+test: install $(VENV)/.installed-distributed
 	JAX_PLATFORMS=cpu $(PY) -m pytest -q tests
 
 train: install
