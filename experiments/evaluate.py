@@ -1,16 +1,19 @@
 """Evaluates a trained run with the paper's test protocol and writes eval.json.
 
     python -m experiments.evaluate RUN=runs/static_maze-irm_td3-s0 [ALGO=irm_td3] [ENV=static_maze]
-        [EPISODES=1000] [EVAL_SEED=<the run's>] [STEP=<latest>] [OUT=<RUN>/eval.json]
+        [SCENE=<the run's env>] [EPISODES=1000] [EVAL_SEED=<the run's>] [STEP=<latest>] [OUT=<RUN>/eval.json]
 
 RUN is a folder written by `python -m irm_nav.train` (`make train`): config.json and
 checkpoints/. The protocol is the paper's: EPISODES test episodes (1000), all vmapped, on
 start/goal pairs drawn from EVAL_SEED, by default the run's `eval_seed`, which training
 never draws from; each runs until goal, collision or the env's `max_steps` (300), with the
 deterministic policy (no exploration noise). ALGO and ENV, when given, must match the run,
-a guard against evaluating the wrong one. eval.json holds every figure of
-`irm_nav.evaluation.METRICS` with its 95 % interval, the counts, the shortest-path grid
-used for SPL, the config, the checkpoint step, package versions and timings.
+a guard against evaluating the wrong one. SCENE tests the policy in another scene than it
+trained in: a registered name, or name:layouts for a pool of layouts (`procedural_maze:test`,
+the held-out mazes); it keeps the run's env fields that the scene has (the observation's).
+eval.json holds every figure of `irm_nav.evaluation.METRICS` with its 95 % interval, the
+counts, the shortest-path grid used for SPL, the config, the checkpoint step, package
+versions and timings.
 """
 
 from __future__ import annotations
@@ -21,13 +24,13 @@ from pathlib import Path
 
 import jax
 
-from irm_nav import records, train
+from irm_nav import envs, records, train
 from irm_nav.checkpoint import Checkpointer, load_config
 from irm_nav.config import ConfigError, coerce, parse_key_values, replace_checked
 from irm_nav.evaluation import format_table, shortest_success_paths, summarize
 from irm_nav.geodesic import FreeSpaceGrid
 
-OPTIONS = ("RUN", "ALGO", "ENV", "EPISODES", "EVAL_SEED", "STEP", "OUT")
+OPTIONS = ("RUN", "ALGO", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "STEP", "OUT")
 
 
 def load_run(run_dir: str | Path, step: int | None = None, algo: str | None = None, env: str | None = None, **overrides):
@@ -72,10 +75,14 @@ def evaluate(trainer: train.Trainer, state) -> tuple[dict, dict, FreeSpaceGrid]:
     return episodes, summarize(episodes, shortest_success_paths(trainer.env, episodes, grid)), grid
 
 
-def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = None, algo: str | None = None, env: str | None = None, **overrides) -> dict:
-    """Evaluates, prints the table, writes eval.json (default: in the run folder); returns its content."""
+def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = None, algo: str | None = None, env: str | None = None,
+        scene: str | None = None, **overrides) -> dict:
+    """Evaluates (on `scene`, default the run's env), prints the table, writes eval.json
+    (default: in the run folder); returns its content."""
     t0 = time.perf_counter()
     trainer, state, step = load_run(run_dir, step, algo, env, **overrides)
+    if scene is not None:
+        trainer = trainer._replace(env=envs.make_from_spec(scene, trainer.config.env_kwargs()))
     t1 = time.perf_counter()
     episodes, summary, grid = evaluate(trainer, state)
     t2 = time.perf_counter()
@@ -84,6 +91,7 @@ def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = N
         "run": str(run_dir),
         "algo": config.algo,
         "env": config.env,
+        "scene": scene or config.env,
         "checkpoint_step": step,
         "env_steps": int(state.env_steps),
         "protocol": {
@@ -100,7 +108,7 @@ def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = N
         "wall_s": {"load": t1 - t0, "episodes_and_metrics": t2 - t1},
     }
     path = records.write_json(Path(out) if out else Path(run_dir) / "eval.json", result)
-    print(f"{config.algo} on {config.env}: checkpoint {step} ({result['env_steps']:,} env steps); {config.eval_episodes} episodes "
+    print(f"{config.algo} on {config.env}{f', tested on {scene}' if scene else ''}: checkpoint {step} ({result['env_steps']:,} env steps); {config.eval_episodes} episodes "
           f"from eval_seed {config.eval_seed}, at most {trainer.env.config.max_steps} steps, deterministic policy")
     print(format_table(summary))
     print(f"wrote {path}")
@@ -114,7 +122,7 @@ def parse_args(argv: list[str]) -> dict:
         raise ConfigError(f"unknown option {unknown[0]}; valid options: {', '.join(OPTIONS)}")
     if "RUN" not in args:
         raise ConfigError("RUN=<run folder> is required (a folder written by python -m irm_nav.train)")
-    options = {"run_dir": args["RUN"], "out": args.get("OUT"), "algo": args.get("ALGO"), "env": args.get("ENV")}
+    options = {"run_dir": args["RUN"], "out": args.get("OUT"), "algo": args.get("ALGO"), "env": args.get("ENV"), "scene": args.get("SCENE")}
     if "STEP" in args:
         options["step"] = coerce("STEP", args["STEP"], int)
     for option, field in (("EPISODES", "eval_episodes"), ("EVAL_SEED", "eval_seed")):

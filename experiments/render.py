@@ -101,23 +101,28 @@ def mujoco_frames(env, episodes: list[dict], renderer: mujoco.Renderer, every: i
     camera.elevation, camera.azimuth = -90.0, 90.0  # straight down, +x to the right, +y up
     half_extent = 0.5 * float(np.max(env.arena_hi - env.arena_lo)) + 0.3
     camera.distance = half_extent / np.tan(np.radians(0.5 * model.vis.global_.fovy))
+    # mocap positions at every step: moving obstacles follow their paths, the rest stays put
+    times = np.arange(env.config.max_steps + 1) * env.config.control_dt
+    poses = jax.jit(jax.vmap(lambda start, t: env.move_obstacles(start, t).mocap_pos, in_axes=(None, 0)))
     for episode in episodes:
-        data.mocap_pos[:], data.mocap_quat[:] = episode["start"].mocap_pos, episode["start"].mocap_quat
+        data.mocap_quat[:] = episode["start"].mocap_quat
+        mocap_pos = np.asarray(poses(episode["start"], times))
         for t in shown_steps(episode["steps"], every):
-            data.qpos[:] = episode["qpos"][t]
+            data.qpos[:], data.mocap_pos[:] = episode["qpos"][t], mocap_pos[t]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera)
             yield renderer.render().copy()
 
 
 def matplotlib_frames(env, episodes: list[dict], size: int, every: int, title: str) -> Iterator[np.ndarray]:
-    posed = jax.jit(jax.vmap(lambda start, q: mjx.kinematics(env.mjx_model, start.replace(qpos=q)), in_axes=(None, 0)))
+    dt = env.config.control_dt  # moving obstacles follow their paths
+    posed = jax.jit(jax.vmap(lambda start, q, t: mjx.kinematics(env.mjx_model, env.move_obstacles(start.replace(qpos=q), t * dt)), in_axes=(None, 0, 0)))
     scan = jax.jit(jax.vmap(env.lidar_ranges, in_axes=(0, None)))
     fig, ax = plt.subplots(figsize=(size / 100, size / 100), dpi=100)
     length = env.config.max_steps + 1  # every episode padded to one shape: one compilation
     for i, episode in enumerate(episodes):
         qpos = np.pad(episode["qpos"], ((0, length - len(episode["qpos"])), (0, 0)), mode="edge")
-        datas = posed(episode["start"], qpos)
+        datas = posed(episode["start"], qpos, np.arange(length))
         ranges = jax.device_get(scan(datas, jax.random.PRNGKey(0)))
         datas = jax.device_get(datas)
         for t in shown_steps(episode["steps"], every):

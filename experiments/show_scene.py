@@ -1,6 +1,10 @@
-"""Top-down picture of a scene: walls, boxes, robot footprint, goal, lidar beams and hits.
+"""Top-down picture of a scene: walls, boxes, robot footprint, goal, lidar beams and hits,
+and where moving obstacles go.
 
-    python -m experiments.show_scene ENV=static_maze [SEED=0] [OUT=docs/images/static_maze.png]
+    python -m experiments.show_scene ENV=static_maze [SEED=0] [OUT=docs/images/static_maze.png] [field=value ...]
+
+Fields of the env's config may be set by name (upper or lower case): LAYOUTS=test shows a
+held-out procedural maze.
 """
 
 from __future__ import annotations
@@ -20,17 +24,25 @@ from irm_nav import envs, geometry, robot  # noqa: E402
 from irm_nav.config import parse_key_values  # noqa: E402
 
 
-def draw_scene(ax, env, data, ranges=None) -> None:
-    """Draws obstacles, footprint, goal and (if given) the lidar beams of one state on `ax`."""
+def draw_scene(ax, env, data, ranges=None, trail_s: float = 0.0) -> None:
+    """Draws obstacles, footprint, goal and (if given) the lidar beams of one state on `ax`,
+    and the paths moving obstacles take over the next `trail_s` seconds (dotted)."""
     centers, rotations = (np.asarray(x) for x in geometry.obstacle_frames(env.obstacles, data.geom_xpos, data.geom_xmat))
     obstacles = env.obstacles
-    for center, rotation, half, is_box, movable in zip(centers, rotations, obstacles.half, obstacles.is_box, obstacles.movable):
-        color = "tab:orange" if movable else "slategray"
+    groups = env.mj_model.geom_group[obstacles.geom_ids]
+    for center, rotation, half, is_box, group in zip(centers, rotations, obstacles.half, obstacles.is_box, groups):
+        color = "tab:orange" if group == 1 else "slategray"  # group 1: obstacles that move or are re-placed
         if is_box:
             corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * half
             ax.add_patch(Polygon(center + corners @ rotation.T, closed=True, color=color))
         else:
             ax.add_patch(Circle(center, half[0], color=color))
+    if trail_s > 0:
+        times = data.time + np.linspace(0.0, trail_s, 200)
+        trails = np.asarray(jax.vmap(lambda t: env.move_obstacles(data, t).mocap_pos[:, :2])(times))  # (times, mocap, 2)
+        moving = np.ptp(trails, axis=0).max(axis=-1) > 1e-6
+        for trail in np.swapaxes(trails[:, moving], 0, 1):
+            ax.plot(trail[:, 0], trail[:, 1], ":", color="tab:orange", lw=1.0)
     pos, yaw = (np.asarray(x) for x in env.base_pose(data))
     if ranges is not None:
         origin, directions = (np.asarray(x) for x in env.lidar_origin(data))
@@ -60,8 +72,9 @@ def main(argv: list[str]) -> Path:
     state = jax.jit(env.reset)(jax.random.PRNGKey(seed))
     ranges = jax.jit(env.lidar_ranges)(state.pipeline_state, jax.random.PRNGKey(0))
     fig, ax = plt.subplots(figsize=(6, 6))
-    draw_scene(ax, env, state.pipeline_state, ranges)
-    ax.set_title(f"{name}: {env.config.lidar_beams} beams, goal {float(state.info['distance_to_goal']):.1f} m away")
+    draw_scene(ax, env, state.pipeline_state, ranges, trail_s=30.0)
+    layout = f", {env.config.layouts} layout {int(env.layout(state.pipeline_state))}" if env.num_layouts > 1 else ""
+    ax.set_title(f"{name}{layout}: {env.config.lidar_beams} beams, goal {float(state.info['distance_to_goal']):.1f} m away")
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110, bbox_inches="tight")
     print(f"wrote {out}")

@@ -3,6 +3,7 @@
     python -m experiments.sweep [--quick] [NAME=table1] [METHODS=ddpg,a3c,td3,icm_td3,irm_td3]
         [SEEDS=5] [SCENES=static_maze] [REWARDS=dense,sparse] [OUT=results] [TRACE=3]
         [BOOTSTRAP=10000] [BUDGET_S=0] [STEPS=n] [NUM_ENVS=n] [EPISODES=n]
+        [EVAL_SCENES=procedural_maze:test,dynamic_obstacles]
         [field=value ...] [field='v1|v2' ...] [env.field=value ...] [--help]
 
 Any training field (`python -m irm_nav.train --help`) or environment field (env.<field>) is
@@ -20,6 +21,13 @@ Methods, scenes, reward modes and shape-changing fields are separate programs, r
 after another. After training, each program's runs play the test protocol of
 `experiments.evaluate` (eval_episodes on the eval_seed pairs, deterministic policy, vmapped
 over runs and episodes) and each cell is saved atomically to results/<NAME>/cells/<cell>.json.
+
+Elsewhere. EVAL_SCENES lists scenes the trained policies are also tested on, with the same
+protocol: a registered name, or name:layouts for a pool of layouts (procedural_maze:test is
+the held-out mazes). Each keeps the training env's fields that it has (the observation's),
+so SCENES=procedural_maze EVAL_SCENES=procedural_maze:test,dynamic_obstacles trains on
+training mazes and tests on unseen mazes and among moving obstacles; table1.md gains SR
+and CR columns per listed scene.
 
 Resume. A rerun of the same command skips the cells already saved (a program whose cells
 are all saved is not compiled) and redoes an unfinished program from its start. BUDGET_S
@@ -97,6 +105,7 @@ class SweepConfig:
     budget_s: float = 0.0  # start no program after this many seconds (0: no limit)
     quick: bool = False  # the smoke-run sizing on the test preset
     train_overrides: tuple[str, ...] = ()  # "field=value" or "field=v1|v2"; env fields as "env.field=value"
+    eval_scenes: tuple[str, ...] = ()  # scene specs the trained policies are also tested on (name or name:layouts)
 
     def check(self) -> None:
         require(re.fullmatch(r"[\w.-]+", self.name) is not None, f"NAME must be letters, digits, '_', '-' or '.', got {self.name!r}")
@@ -105,6 +114,9 @@ class SweepConfig:
             require(len(values) >= 1 and len(set(values)) == len(values), f"{name} must list distinct values, got {values}")
         for scene in self.scenes:
             require(scene in envs.names(), f"unknown scene {scene!r}; choose one of: {', '.join(envs.names())}")
+        require(len(set(self.eval_scenes)) == len(self.eval_scenes), f"eval_scenes lists a scene twice: {self.eval_scenes}")
+        for spec in self.eval_scenes:
+            envs.parse_spec(spec)
         require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds}")
         require(self.trace_episodes >= 0, f"trace_episodes must be >= 0, got {self.trace_episodes}")
         require(self.bootstrap_reps >= 100, f"bootstrap_reps must be >= 100, got {self.bootstrap_reps}")
@@ -214,6 +226,7 @@ def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, lab
         shortest_cache[pairs] = shortest_success_paths(trainer.env, jax.tree.map(itemgetter(0), episodes), FreeSpaceGrid(trainer.env))
     shortest = shortest_cache[pairs]
     per_run = [summarize(jax.tree.map(itemgetter(r), episodes), shortest) for r in range(len(runs))]
+    elsewhere = evaluate_elsewhere(sweep, trainer, state, shortest_cache)
     t3 = time.perf_counter()
 
     program = {
@@ -239,6 +252,7 @@ def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, lab
             "env_steps_per_seed": curves["env_steps"][-1],
             "program": program,
             "per_seed": per_run[rows],
+            "elsewhere": {spec: summaries[rows] for spec, summaries in elsewhere.items()},
             "diverged": problems[rows],
             "curves": {"env_steps": curves["env_steps"], **{k: np.asarray(v)[:, rows].T for k, v in curves.items() if k != "env_steps"}},
             "episodes": {
@@ -249,6 +263,21 @@ def run_program(sweep: SweepConfig, cells: list[Cell], shortest_cache: dict, lab
             "device": records.device(),
             "versions": records.versions(),
         })
+    return out
+
+
+def evaluate_elsewhere(sweep: SweepConfig, trainer: train.Trainer, state, shortest_cache: dict) -> dict[str, list[dict]]:
+    """Per EVAL_SCENES spec, the test summary of each run of a program there (the test
+    protocol, vmapped over runs), with SPL from shortest paths in that scene."""
+    out = {}
+    for spec in sweep.eval_scenes:
+        tester = trainer._replace(env=envs.make_from_spec(spec, trainer.config.env_kwargs()))
+        episodes = jax.device_get(jax.jit(jax.vmap(train.make_evaluate(tester)))(state))
+        first = jax.tree.map(itemgetter(0), episodes)
+        pairs = (spec, np.asarray(first["start"]).tobytes(), np.asarray(first["goal"]).tobytes())
+        if pairs not in shortest_cache:
+            shortest_cache[pairs] = shortest_success_paths(tester.env, first, FreeSpaceGrid(tester.env))
+        out[spec] = [summarize(jax.tree.map(itemgetter(r), episodes), shortest_cache[pairs]) for r in range(len(episodes["outcome"]))]
     return out
 
 
@@ -275,8 +304,10 @@ def is_done(sweep: SweepConfig, cell: Cell) -> bool:
         return False
     saved = json.loads(path.read_text())
     wanted = records.jsonable(train.config_to_json(cell.config))
-    if saved["config"] != wanted or saved["seeds"] != seeds_of(sweep, cell.config):
-        differ = sorted(k for k in wanted if saved["config"].get(k) != wanted[k]) or ["seeds"]
+    differ = sorted(k for k in wanted if saved["config"].get(k) != wanted[k])
+    differ += [] if saved["seeds"] == seeds_of(sweep, cell.config) else ["seeds"]
+    differ += [] if sorted(saved.get("elsewhere", {})) == sorted(sweep.eval_scenes) else ["EVAL_SCENES"]
+    if differ:
         raise ConfigError(f"{path} was trained with other settings ({', '.join(differ)}); choose another NAME or remove it")
     return True
 
@@ -325,7 +356,7 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
 
 _OPTIONS = {
     "NAME": "name", "METHODS": "methods", "SEEDS": "seeds", "SCENES": "scenes", "REWARDS": "reward_modes", "OUT": "out",
-    "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s",
+    "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s", "EVAL_SCENES": "eval_scenes",
 }
 _TRAIN_ALIASES = {"STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "EPISODES": "eval_episodes"}
 

@@ -8,7 +8,8 @@ seed without successes) is left out of that figure's statistics; `seeds_defined`
 the rest. Files (in results/<NAME>/):
 
   table1.md / table1.csv  the paper's Table 1: SR, CR, ASS, CS, timeouts (of each seed's
-                          test episodes), and SPL, per method
+                          test episodes), and SPL, per method; per EVAL_SCENES scene, SR and
+                          CR there (the csv: every figure)
   fig5_steps_hist.png     steps of successful test episodes per method (per test of
                           eval_episodes, averaged over seeds), with the count within 0-80 steps
   fig6_timeouts.png       timeout episodes per method (mean over seeds, t interval)
@@ -55,6 +56,7 @@ TABLE = (
     ("timeouts", "timeouts", 1.0, ".1f", "episodes"),
     ("spl", "SPL", 1.0, ".3f", 1.0),
 )
+ELSEWHERE = ("success_rate", "collision_rate")  # the TABLE figures table1.md shows per eval scene
 SMOKE = "SMOKE RUN (--quick): tiny networks and budgets; these numbers test the pipeline, not the methods"
 FAST_STEPS = 80  # fig5 counts successes within 0-80 steps, as the paper does
 OUTCOME_COLOURS = {GOAL: "tab:green", COLLISION: "tab:red"}  # anything else: a timeout
@@ -118,21 +120,30 @@ def settings(cells: list[dict]) -> dict[str, list[dict]]:
 
 def aggregate(groups: dict[str, list[dict]], reps: int) -> list[dict]:
     """One row per setting and method: each TABLE figure over the seeds."""
-    library, metrics = load_rliable()
     rows = []
     for label, cells in groups.items():
         for cell in cells:
-            per_seed = np.array([[np.nan if s[key] is None else s[key] for key, *_ in TABLE] for s in cell["per_seed"]], float)
-            columns = [col[np.isfinite(col)] for col in per_seed.T]
-            iqm, iqm_ci = _iqm_intervals(library, metrics, columns, reps)
             row = {"setting": label, "scene": cell["scene"], "reward_mode": cell["reward_mode"], "values": cell["values"],
                    "method": cell["method"], "seeds": len(cell["seeds"]), "episodes_per_seed": cell["per_seed"][0]["episodes"]}
             limits = {"episodes": row["episodes_per_seed"], "max_steps": _env_config(cell["config"]).max_steps}
-            for (key, *_, bound), column, point, interval in zip(TABLE, columns, iqm, iqm_ci):
-                ci = t_interval(column, bounds=(0.0, limits.get(bound, bound)))
-                row[key] = {"mean": mean_or_nan(column), "ci": ci, "iqm": point, "iqm_ci": interval, "seeds_defined": len(column)}
+            row.update(_figures(cell["per_seed"], limits, reps))
+            # the eval scenes keep the training env's max_steps and the cell's eval_episodes
+            row["elsewhere"] = {spec: _figures(per_seed, limits, reps) for spec, per_seed in cell.get("elsewhere", {}).items()}
             rows.append(row)
     return rows
+
+
+def _figures(per_seed: list[dict], limits: dict, reps: int) -> dict:
+    """Each TABLE figure over the seeds' summaries: mean, t interval, IQM, bootstrap interval."""
+    library, metrics = load_rliable()
+    values = np.array([[np.nan if s[key] is None else s[key] for key, *_ in TABLE] for s in per_seed], float)
+    columns = [col[np.isfinite(col)] for col in values.T]
+    iqm, iqm_ci = _iqm_intervals(library, metrics, columns, reps)
+    out = {}
+    for (key, *_, bound), column, point, interval in zip(TABLE, columns, iqm, iqm_ci):
+        ci = t_interval(column, bounds=(0.0, limits.get(bound, bound)))
+        out[key] = {"mean": mean_or_nan(column), "ci": ci, "iqm": point, "iqm_ci": interval, "seeds_defined": len(column)}
+    return out
 
 
 def _iqms(metrics, *columns) -> np.ndarray:
@@ -170,14 +181,26 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
             f"at most {_env_config(config).max_steps} steps, deterministic policy), {setting[0]['seeds']} seeds per method, "
             f"{config['total_env_steps']:,} training env steps per seed. timeouts: episodes of a test that hit the step limit.", "",
         ]
+        specs = _specs(setting)
+        if specs:
+            lines += [f"Columns ending in a scene ({', '.join(specs)}): the same policies and test protocol played in that scene; "
+                      "name:test is a scene's held-out layouts, plain name its training layouts.", ""]
+        extra = [(spec, entry) for spec in specs for entry in TABLE if entry[0] in ELSEWHERE]
+        header = [column for _, column, *_ in TABLE] + [f"{column} {spec}" for spec, (_, column, *_) in extra]
         for statistic, caption in (("mean", "Mean over seeds [95 % t interval]"),
                                    ("iqm", f"IQM over seeds [95 % stratified bootstrap interval, rliable, {reps:,} resamples]")):
-            lines += [f"{caption}:", "", "| method | " + " | ".join(column for _, column, *_ in TABLE) + " |", "|---" * (len(TABLE) + 1) + "|"]
+            lines += [f"{caption}:", "", "| method | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
             for row in setting:
                 cells_text = [_estimate(row[key], statistic, scale, fmt, row["seeds"]) for key, _, scale, fmt, _ in TABLE]
+                cells_text += [_estimate(row["elsewhere"][spec][key], statistic, scale, fmt, row["seeds"]) for spec, (key, _, scale, fmt, _) in extra]
                 lines.append(f"| {row['method']} | " + " | ".join(cells_text) + " |")
             lines.append("")
     return "\n".join(lines)
+
+
+def _specs(rows: list[dict]) -> list[str]:
+    """The eval scenes (every cell of a sweep was tested on the same: `sweep.is_done`)."""
+    return list(rows[0]["elsewhere"]) if rows else []
 
 
 def _estimate(figure: dict, statistic: str, scale: float, fmt: str, seeds: int) -> str:
@@ -192,19 +215,23 @@ def _number(x: float, scale: float, fmt: str) -> str:
 
 
 def table_csv(rows: list[dict], smoke: bool) -> str:
-    """Method rows; rates as fractions; per figure: mean, t interval, IQM, bootstrap interval."""
+    """Method rows; rates as fractions; per figure: mean, t interval, IQM, bootstrap interval;
+    then the same for every eval scene, as <scene>/<figure>_..."""
+    specs = _specs(rows)
     header = ["run", "scene", "reward_mode", "values", "method", "seeds", "episodes_per_seed"]
-    for key, *_ in TABLE:
-        header += [f"{key}_{s}" for s in ("mean", "ci_lo", "ci_hi", "iqm", "iqm_lo", "iqm_hi", "seeds_defined")]
+    for prefix in ["", *(f"{spec}/" for spec in specs)]:
+        for key, *_ in TABLE:
+            header += [f"{prefix}{key}_{s}" for s in ("mean", "ci_lo", "ci_hi", "iqm", "iqm_lo", "iqm_hi", "seeds_defined")]
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(header)
     for row in rows:
         line = ["smoke" if smoke else "sweep", row["scene"], row["reward_mode"], ";".join(f"{k}={v}" for k, v in row["values"].items()),
                 row["method"], row["seeds"], row["episodes_per_seed"]]
-        for key, *_ in TABLE:
-            f = row[key]
-            line += [f["mean"], *f["ci"], f["iqm"], *f["iqm_ci"], f["seeds_defined"]]
+        for figures in [row, *(row["elsewhere"][spec] for spec in specs)]:
+            for key, *_ in TABLE:
+                f = figures[key]
+                line += [f["mean"], *f["ci"], f["iqm"], *f["iqm_ci"], f["seeds_defined"]]
         writer.writerow(["" if isinstance(x, float) and not np.isfinite(x) else x for x in line])
     return buffer.getvalue()
 

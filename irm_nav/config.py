@@ -90,6 +90,18 @@ def require(condition: bool, message: str) -> None:
         raise ConfigError(message)
 
 
+def require_range(name: str, value: tuple, minimum: float, maximum: float = float("inf"), optional: bool = False) -> None:
+    """Checks a (low, high) range field: low <= high, both within [minimum, maximum]. With
+    `optional`, the empty tuple (the feature off) is valid too."""
+    if optional and value == ():
+        return
+    shape = "(low, high), or empty for off" if optional else "(low, high)"
+    require(len(value) == 2, f"{name} must be two numbers {shape}, got {value}")
+    low, high = value
+    bounds = f"{minimum} <= low <= high" + (f" <= {maximum}" if maximum < float("inf") else "")
+    require(minimum <= low <= high <= maximum, f"{name} must satisfy {bounds}, got {value}")
+
+
 def parse_key_values(argv: list[str]) -> dict[str, str]:
     """Parses `KEY=VALUE` words (as `make train ENV=static_maze` passes them) into a dict."""
     out = {}

@@ -42,7 +42,8 @@ METRICS = (
 
 
 def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, trace: int = 0) -> dict:
-    """Per-episode outcome, steps, path length, start and goal positions and distance.
+    """Per-episode outcome, steps, path length, start and goal positions and distance, and
+    the wall layout (0 in scenes with one).
 
     With `trace` > 0 also `trace_position` (trace, max_steps + 1, 2) and `trace_qpos`
     (trace, max_steps + 1, nq): the base position and qpos of the first `trace` episodes
@@ -51,6 +52,7 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, trace
     states = jax.vmap(env.reset)(jax.random.split(key, num_episodes))
     pos0 = jax.vmap(lambda d: env.base_pose(d)[0])(states.pipeline_state)
     goal = jax.vmap(env.goal_position)(states.pipeline_state)
+    layout = jax.vmap(env.layout)(states.pipeline_state)
     zeros = jp.zeros(num_episodes, jp.int32)
     step = jax.vmap(env.step)
 
@@ -76,6 +78,7 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, trace
         "start": pos0,
         "goal": goal,
         "start_goal_distance": jp.linalg.norm(goal - pos0, axis=-1),
+        "layout": layout,
     }
     if trace:
         for name, first, rest in zip(("trace_position", "trace_qpos"), traced(states), trail):
@@ -93,9 +96,10 @@ def episode_starts(env, key: jax.Array, count: int):
 def shortest_success_paths(env, episodes: dict, grid: FreeSpaceGrid | None = None) -> np.ndarray:
     """l_i of SPL for each episode: the shortest collision-free path (`irm_nav.geodesic`)
     from its start into the goal disc, i.e. to the goal less `goal_radius`, since an episode
-    succeeds on entering the disc. NaN for pairs the grid finds no path between."""
+    succeeds on entering the disc, in the episode's wall layout. NaN for pairs the grid
+    finds no path between."""
     grid = grid or FreeSpaceGrid(env)
-    to_goal = grid.shortest_paths(np.asarray(episodes["start"]), np.asarray(episodes["goal"]))
+    to_goal = grid.shortest_paths(np.asarray(episodes["start"]), np.asarray(episodes["goal"]), episodes.get("layout"))
     return np.maximum(to_goal - env.config.goal_radius, 0.0)
 
 

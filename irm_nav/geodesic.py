@@ -13,8 +13,10 @@ free space of the robot's centre:
   lengths. A 16-neighbour path is at most 2.7 % longer than the line it stands for (8
   neighbours: 8.2 %), and where the straight segment between the two points keeps the
   clearance its exact length is used instead.
-- only static obstacles count: the boxes `random_boxes` re-places every episode are
-  ignored (lower bounds again).
+- only obstacles that stay put during an episode count: the boxes `random_boxes` re-places
+  every episode and the obstacles of `dynamic_obstacles` are ignored (lower bounds again).
+  In scenes with several wall layouts (`procedural_maze`) each layout gets its own grid,
+  built when a pair of that layout first asks for it, and each pair uses its episode's.
 - a pair with no path (a point sealed off at this clearance or resolution, or in an
   occupied cell) gets NaN; SPL leaves such episodes out and reports how many it kept.
 """
@@ -50,60 +52,71 @@ class FreeSpaceGrid:
         self.clearance = float(robot.FOOTPRINT_HALF[1]) if clearance is None else clearance
         self.lo = np.asarray(env.arena_lo, np.float64)
         self.shape = tuple(int(n) for n in np.ceil((np.asarray(env.arena_hi) - self.lo) / resolution))
-        centres = self.lo + (np.stack(np.meshgrid(*(np.arange(n) for n in self.shape), indexing="ij"), -1) + 0.5) * resolution
-        self.free = self._keeps_clearance(centres)
-        self.graph = self._graph()
+        self._centres = self.lo + (np.stack(np.meshgrid(*(np.arange(n) for n in self.shape), indexing="ij"), -1) + 0.5) * resolution
+        self._layouts = {}  # layout -> (free cells, graph)
 
-    def shortest_paths(self, starts, goals) -> np.ndarray:
-        """Lengths (m) of the shortest collision-free paths from starts[i] to goals[i] (N, 2)."""
+    def shortest_paths(self, starts, goals, layouts=None) -> np.ndarray:
+        """Lengths (m) of the shortest collision-free paths from starts[i] to goals[i] (N, 2),
+        each in its pair's layout (N,) (default: layout 0, the only one of most scenes)."""
         starts, goals = np.asarray(starts, np.float64), np.asarray(goals, np.float64)
+        layouts = np.zeros(len(starts), int) if layouts is None else np.asarray(layouts, int)
         lengths = np.full(len(starts), np.nan)
-        start_cells, goal_cells = self._cell(starts), self._cell(goals)
+        for layout in np.unique(layouts):
+            rows = layouts == layout
+            lengths[rows] = self._in_layout(int(layout), starts[rows], goals[rows])
+        return lengths
+
+    def _in_layout(self, layout: int, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        if layout not in self._layouts:
+            free = self._keeps_clearance(self._centres, layout)
+            self._layouts[layout] = free, self._graph(free)
+        free, graph = self._layouts[layout]
+        lengths = np.full(len(starts), np.nan)
+        start_cells, goal_cells = self._cell(starts, free), self._cell(goals, free)
         usable = (start_cells >= 0) & (goal_cells >= 0)
         sources, which = np.unique(goal_cells[usable], return_inverse=True)
         found = np.empty(usable.sum())
         for first in range(0, len(sources), _SOURCES_PER_CALL):
             block = sources[first : first + _SOURCES_PER_CALL]
-            distances = dijkstra(self.graph, directed=False, indices=block)
+            distances = dijkstra(graph, directed=False, indices=block)
             rows = (which >= first) & (which < first + len(block))
             found[rows] = distances[which[rows] - first, start_cells[usable][rows]]
         lengths[usable] = np.where(np.isfinite(found), found, np.nan)
         straight = np.linalg.norm(goals - starts, axis=-1)
-        lengths = np.where(self._segment_free(starts, goals), straight, np.maximum(lengths, straight))
-        return lengths
+        return np.where(self._segment_free(starts, goals, layout), straight, np.maximum(lengths, straight))
 
-    def _keeps_clearance(self, points: np.ndarray) -> np.ndarray:
-        clearance = np.asarray(self.env.static_clearance(jp.asarray(points, jp.float32)))
+    def _keeps_clearance(self, points: np.ndarray, layout: int) -> np.ndarray:
+        clearance = np.asarray(self.env.static_clearance(jp.asarray(points, jp.float32), layout))
         return clearance >= self.clearance
 
-    def _cell(self, points: np.ndarray) -> np.ndarray:
+    def _cell(self, points: np.ndarray, free: np.ndarray) -> np.ndarray:
         """Flat index of each point's cell; -1 outside the arena or in an occupied cell."""
         index = np.floor((points - self.lo) / self.resolution).astype(int)
         inside = np.all((index >= 0) & (index < self.shape), axis=-1)
         index = np.clip(index, 0, np.array(self.shape) - 1)
-        ok = inside & self.free[index[:, 0], index[:, 1]]
+        ok = inside & free[index[:, 0], index[:, 1]]
         return np.where(ok, np.ravel_multi_index(index.T, self.shape), -1)
 
-    def _graph(self):
-        ids = np.arange(self.free.size).reshape(self.shape)
+    def _graph(self, free: np.ndarray):
+        ids = np.arange(free.size).reshape(self.shape)
         rows, cols, weights = [], [], []
         for (di, dj), crossed in _MOVES:
-            ok = self.free & _shifted(self.free, di, dj)
+            ok = free & _shifted(free, di, dj)
             for ci, cj in crossed:
-                ok &= _shifted(self.free, ci, cj)
+                ok &= _shifted(free, ci, cj)
             src = ids[ok]
             rows.append(src)
             cols.append(src + di * self.shape[1] + dj)
             weights.append(np.full(len(src), np.hypot(di, dj) * self.resolution))
-        n = self.free.size
+        n = free.size
         return coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
 
-    def _segment_free(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def _segment_free(self, starts: np.ndarray, goals: np.ndarray, layout: int) -> np.ndarray:
         """Whether the straight segment of each pair keeps the clearance (sampled every half cell)."""
         samples = int(np.ceil(np.max(np.linalg.norm(goals - starts, axis=-1), initial=0.0) / (0.5 * self.resolution))) + 1
         t = np.linspace(0.0, 1.0, samples)[None, :, None]
         points = starts[:, None] + t * (goals - starts)[:, None]
-        return self._keeps_clearance(points).all(axis=-1)
+        return self._keeps_clearance(points, layout).all(axis=-1)
 
 
 def _shifted(mask: np.ndarray, di: int, dj: int) -> np.ndarray:

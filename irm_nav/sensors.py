@@ -30,6 +30,7 @@ class LidarSpec(NamedTuple):
     bins: np.ndarray  # (n_bins, B) bool: beam b belongs to sector j
     max_range: float
     noise_std: float
+    dropout: float  # probability that a beam reads max_range whatever it hits
 
 
 def beam_angles(n_beams: int, fov: float) -> np.ndarray:
@@ -37,12 +38,12 @@ def beam_angles(n_beams: int, fov: float) -> np.ndarray:
     return -0.5 * fov + (np.arange(n_beams) + 0.5) * fov / n_beams
 
 
-def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_std: float) -> LidarSpec:
+def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_std: float, dropout: float = 0.0) -> LidarSpec:
     angles = beam_angles(n_beams, fov)
     directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
     sector = np.minimum(((angles + 0.5 * fov) / (fov / n_bins)).astype(int), n_bins - 1)
     bins = sector[None, :] == np.arange(n_bins)[:, None]
-    return LidarSpec(directions.astype(np.float32), bins, float(max_range), float(noise_std))
+    return LidarSpec(directions.astype(np.float32), bins, float(max_range), float(noise_std), float(dropout))
 
 
 Caster = Callable[[mjx.Data, jp.ndarray, jp.ndarray], jp.ndarray]
@@ -77,11 +78,16 @@ def rays(spec: LidarSpec, data: mjx.Data, site_id: int) -> tuple[jp.ndarray, jp.
 
 def scan(spec: LidarSpec, cast: Caster, data: mjx.Data, site_id: int, rng: jax.Array) -> jp.ndarray:
     """Per-beam ranges (B,) in metres from the lidar site: max_range where nothing is hit,
-    Gaussian noise of `noise_std` on hits, clipped to [0, max_range]."""
+    Gaussian noise of `noise_std` on hits, clipped to [0, max_range]; each beam independently
+    drops out (reads max_range, as a lost return does) with probability `dropout`."""
     dist = cast(data, *rays(spec, data, site_id))
     hit = dist < spec.max_range
+    # the key is split only when both draws are made, so a config without dropout keeps its noise
+    k_noise, k_drop = jax.random.split(rng) if spec.noise_std > 0.0 and spec.dropout > 0.0 else (rng, rng)
     if spec.noise_std > 0.0:
-        dist = dist + spec.noise_std * jax.random.normal(rng, dist.shape)
+        dist = dist + spec.noise_std * jax.random.normal(k_noise, dist.shape)
+    if spec.dropout > 0.0:
+        hit &= ~jax.random.bernoulli(k_drop, spec.dropout, dist.shape)
     return jp.where(hit, jp.clip(dist, 0.0, spec.max_range), spec.max_range)
 
 

@@ -14,7 +14,7 @@ from irm_nav.envs.wrappers import AutoReset
 
 def test_names_and_defaults():
     assert envs.names()[0] == "static_maze"
-    assert set(envs.names()) == {"static_maze", "random_boxes", "empty"}
+    assert set(envs.names()) == {"static_maze", "random_boxes", "empty", "dynamic_obstacles", "procedural_maze"}
     cfg = envs.default_config("static_maze")
     assert (cfg.lidar_beams, cfg.n_bins, cfg.lidar_max_range, cfg.max_steps, cfg.dynamics) == (180, 20, 10.0, 300, "planar")
 
@@ -22,7 +22,13 @@ def test_names_and_defaults():
 @pytest.mark.parametrize(
     "name, overrides, message",
     [
-        ("maze", {}, "unknown environment 'maze'; choose one of: static_maze, random_boxes, empty"),
+        ("maze", {}, "unknown environment 'maze'; choose one of: static_maze, random_boxes, empty, dynamic_obstacles, procedural_maze"),
+        ("static_maze", {"maze_cells": 4}, "unknown field 'maze_cells' for NavConfig; valid fields: "),
+        ("procedural_maze", {"layouts": "val"}, "layouts='val' is not valid; choose one of: 'train', 'test'"),
+        ("procedural_maze", {"maze_cells": 10}, "maze_cells=10 leaves 0.90 m corridors; start and goal clearances need 1.00 m"),
+        ("dynamic_obstacles", {"num_obstacles": (2, 9)}, "num_obstacles (2, 9) asks for more than the 8 obstacles of scene 'dynamic_obstacles'"),
+        ("dynamic_obstacles", {"obstacle_speed": "0.5,0.1"}, "obstacle_speed must satisfy 0.0 <= low <= high, got (0.5, 0.1)"),
+        ("dynamic_obstacles", {"scene": "static_maze", "num_obstacles": (0, 0)}, "scene 'static_maze' has walls inside the arena; dynamic_obstacles keeps"),
         ("static_maze", {"beams": 10}, "unknown field 'beams' for NavConfig; valid fields: "),
         ("static_maze", {"v_max": "fast"}, "v_max must be a number, got 'fast'"),
         ("static_maze", {"max_steps": 2.5}, "max_steps must be an integer, got 2.5"),

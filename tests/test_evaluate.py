@@ -46,6 +46,7 @@ def test_errors_are_one_line_not_tracebacks(tiny_run, tmp_path, capsys):
         (["EPISODES=5"], "RUN=<run folder> is required"),
         ([f"RUN={run_dir}", "SEED=1"], "unknown option SEED; valid options: RUN, ALGO"),
         ([f"RUN={swapped}"], "does not fit the irm_td3 run on empty that"),
+        ([f"RUN={run_dir}", "SCENE=empty:test"], "scene spec 'empty:test': empty has one layout"),
     ]
     for argv, message in cases:
         with pytest.raises(SystemExit) as exit_info:

@@ -32,7 +32,10 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
     [
         (["METHODS=td3,ppo"], "methods='ppo' is not valid; choose one of: 'irm_td3', 'icm_td3', 'td3', 'ddpg', 'a3c'"),
         (["actor_lr=0.1|0.1"], "actor_lr lists a value twice: 0.1|0.1"),
-        (["SCENES=moon"], "unknown scene 'moon'; choose one of: static_maze, random_boxes, empty"),
+        (["SCENES=moon"], "unknown scene 'moon'; choose one of: static_maze, random_boxes, empty, dynamic_obstacles, procedural_maze"),
+        (["EVAL_SCENES=moon"], "unknown environment 'moon'; choose one of: static_maze"),
+        (["EVAL_SCENES=empty:test"], "scene spec 'empty:test': empty has one layout; ':test' applies to scenes with layout pools"),
+        (["EVAL_SCENES=procedural_maze:val"], "layouts='val' is not valid; choose one of: 'train', 'test'"),
         (["REWARDS=shaped"], "reward_modes='shaped' is not valid; choose one of: 'dense', 'sparse'"),
         (["SEEDS=0"], "seeds must be >= 1, got 0"),
         (["FOO=1"], "unknown option FOO; valid options: NAME, METHODS"),
@@ -52,9 +55,9 @@ def test_bad_options_stop_before_compiling_with_one_line(argv, message, capsys):
 
 
 def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, capsys):
-    # one program: td3 with two actor learning rates x 2 seeds, vmapped together
+    # one program: td3 with two actor learning rates x 2 seeds, vmapped together, also tested on held-out mazes
     args = ["--quick", f"OUT={tmp_path}", "NAME=ci", "METHODS=td3", "SCENES=empty", "actor_lr=0.001|0.003", "env.max_steps=30",
-            "STEPS=800", "EPISODES=12", "TRACE=2", "BOOTSTRAP=100"]
+            "STEPS=800", "EPISODES=12", "TRACE=2", "BOOTSTRAP=100", "EVAL_SCENES=procedural_maze:test"]
     ids = ["empty-dense-td3-actor_lr=0.001", "empty-dense-td3-actor_lr=0.003"]
     first = sweep.main(args)
     assert (first["trained"], first["skipped"], first["left"]) == (ids, [], [])
@@ -68,10 +71,14 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, caps
     assert (row["method"], row["seeds"], row["episodes_per_seed"], row["values"]) == ("td3", 2, 12, {"actor_lr": "0.001"})
     assert set(row["success_rate"]) == {"mean", "ci", "iqm", "iqm_ci", "seeds_defined"}
     assert all(summary["wall_s"][stage] > 0 for stage in ("compile", "train", "eval", "report"))
-    assert "SMOKE RUN" in (folder / "table1.md").read_text() and "| td3 |" in (folder / "table1.md").read_text()
+    markdown = (folder / "table1.md").read_text()
+    assert "SMOKE RUN" in markdown and "| td3 |" in markdown and "| SR (%) procedural_maze:test | CR (%) procedural_maze:test |" in markdown
     with open(folder / "table1.csv") as f:
         table = list(csv.DictReader(f))
     assert [r["run"] for r in table] == ["smoke", "smoke"] and float(table[0]["success_rate_mean"]) >= 0
+    assert 0 <= float(table[0]["procedural_maze:test/collision_rate_mean"]) <= 1
+    elsewhere = summary["table"][0]["elsewhere"]["procedural_maze:test"]
+    assert elsewhere["success_rate"]["seeds_defined"] == 2 and set(elsewhere) == set(row) & set(elsewhere)
 
     cell = json.loads((folder / "cells" / f"{ids[0]}.json").read_text())
     assert cell["seeds"] == [0, 1] and len(cell["per_seed"]) == 2 and cell["env_steps_per_seed"] == 800
@@ -79,6 +86,9 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, caps
     assert len(cell["curves"]["success_rate"]) == 2 and len(cell["curves"]["env_steps"]) == 1  # seeds x calls
     assert len(cell["traces"]) == 2 and len(cell["traces"][0]["position"]) == cell["traces"][0]["steps"] + 1
     assert cell["config"]["actor_lr"] == 0.001 and cell["program"]["cells"] == ids
+    (maze_test,) = cell["elsewhere"]["procedural_maze:test"][:1]
+    assert maze_test["episodes"] == 12 == maze_test["successes"] + maze_test["collisions"] + maze_test["timeouts"]
+    assert maze_test["spl_episodes"] >= 10  # shortest paths in each episode's held-out maze
 
     saved = {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()}
     capsys.readouterr()
@@ -90,6 +100,9 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, caps
     with pytest.raises(SystemExit) as exit_info:  # the same NAME with other settings: an error, nothing trained
         sweep.main([*args, "STEPS=1600"])
     assert exit_info.value.code == 2 and "was trained with other settings (total_env_steps)" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main([*args[:-1], "EVAL_SCENES=dynamic_obstacles"])
+    assert exit_info.value.code == 2 and "was trained with other settings (EVAL_SCENES)" in capsys.readouterr().err
 
 
 def test_a_spent_budget_stops_with_exit_code_3(tmp_path, capsys):

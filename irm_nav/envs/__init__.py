@@ -1,4 +1,4 @@
-"""Environment registry: `make(name, **overrides)` and `names()`.
+"""Environment registry: `make(name, **overrides)`, `make_from_spec(spec, overrides)` and `names()`.
 
 Each scene is one module with a `default_config()` and its environment class. Every
 environment is also registered with Brax (`brax.envs.get_environment(name, **overrides)`).
@@ -6,18 +6,22 @@ environment is also registered with Brax (`brax.envs.get_environment(name, **ove
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from typing import Callable
 
 from brax import envs as brax_envs
 
-from irm_nav.config import ConfigError, replace_checked
-from irm_nav.envs import empty, random_boxes, static_maze
+from irm_nav.config import ConfigError, coerce, replace_checked
+from irm_nav.envs import dynamic_obstacles, empty, procedural_maze, random_boxes, static_maze
 from irm_nav.envs.nav_env import COLLISION, GOAL, RUNNING, TIMEOUT, NavConfig, NavEnv
 
 _REGISTRY: dict[str, tuple[type[NavEnv], Callable[[], NavConfig]]] = {
     "static_maze": (static_maze.StaticMaze, static_maze.default_config),
     "random_boxes": (random_boxes.RandomBoxes, random_boxes.default_config),
     "empty": (empty.Empty, empty.default_config),
+    "dynamic_obstacles": (dynamic_obstacles.DynamicObstacles, dynamic_obstacles.default_config),
+    "procedural_maze": (procedural_maze.ProceduralMaze, procedural_maze.default_config),
 }
 
 
@@ -36,6 +40,26 @@ def make(name: str, **overrides) -> NavEnv:
     return env_class(replace_checked(config_fn(), **overrides))
 
 
+def parse_spec(spec: str) -> tuple[str, dict]:
+    """A scene spec, `name` or `name:layouts` (scenes with layout pools: `procedural_maze:test`),
+    as (name, the overrides it stands for); one-line errors for unknown names and pools."""
+    name, sep, pool = spec.partition(":")
+    hints = typing.get_type_hints(type(default_config(name)))
+    if not sep:
+        return name, {}
+    if "layouts" not in hints:
+        raise ConfigError(f"scene spec {spec!r}: {name} has one layout; ':{pool}' applies to scenes with layout pools")
+    return name, {"layouts": coerce("layouts", pool, hints["layouts"])}
+
+
+def make_from_spec(spec: str, overrides: dict) -> NavEnv:
+    """Builds the scene of `spec` with those `overrides` its config has, but for `scene`: how
+    a policy trained on one scene is tested on another with the same observation."""
+    name, own = parse_spec(spec)
+    fields = {f.name for f in dataclasses.fields(default_config(name))} - {"scene"}
+    return make(name, **{**{k: v for k, v in overrides.items() if k in fields}, **own})
+
+
 def _lookup(name: str):
     if name not in _REGISTRY:
         raise ConfigError(f"unknown environment {name!r}; choose one of: {', '.join(names())}")
@@ -45,4 +69,4 @@ def _lookup(name: str):
 for _name in _REGISTRY:
     brax_envs.register_environment(_name, lambda _n=_name, **kw: make(_n, **kw))
 
-__all__ = ["COLLISION", "GOAL", "RUNNING", "TIMEOUT", "NavConfig", "NavEnv", "default_config", "make", "names"]
+__all__ = ["COLLISION", "GOAL", "RUNNING", "TIMEOUT", "NavConfig", "NavEnv", "default_config", "make", "make_from_spec", "names", "parse_spec"]

@@ -1,20 +1,28 @@
 """The navigation task shared by every scene: a P3DX in an MJX scene reaching a goal.
 
 Outline of one control step (`NavEnv.step`):
-  action in [-1, 1]^2 -> (v, w) -> `substeps` physics steps (planar servos or wheel servos)
-  -> footprint collision test -> ONE lidar scan -> observation, reward, episode end.
+  action in [-1, 1]^2 -> (v, w) [-> held back one step with action_latency=1] -> moving
+  obstacles to their poses at the step's end -> `substeps` physics steps (planar servos or
+  wheel servos) -> footprint collision test -> ONE lidar scan -> observation, reward, episode end.
 
 Everything an episode needs lives in `state.pipeline_state` (the `mjx.Data`): the goal is a
-mocap body, movable boxes are mocap bodies, the step count is `time / control_dt`, and the
-odometer, the previous command and the servo set-point sit in `userdata`. So Brax's own wrappers, which restore only
-`pipeline_state` and `obs` on reset, keep episodes consistent.
+mocap body, movable obstacles (and procedural_maze's walls) are mocap bodies, the step count
+is `time / control_dt`, and the odometer, the previous command, the servo set-point, the
+episode's layout and its drawn friction and mass sit in `userdata` (scenes append their own
+slots after `NUSERDATA`). So Brax's own wrappers, which restore only `pipeline_state` and
+`obs` on reset, keep episodes consistent.
+
+Scene hooks, overridden by the scene files: `draw_layout` (scenes with several layouts),
+`static_clearance` (what stays put during an episode), `place_movable` (mocap obstacles at
+reset), `move_obstacles` (mocap obstacles at each step), `edit_spec` (bodies added in code).
 
 Observation (raw, what `state.obs` holds unless `normalize_obs`):
   [0 : n_bins]   lidar sector ranges (m), min over the beams of each sector, left to right
                  is `angle` increasing: sector 0 is the robot's right (-fov/2)
   [n_bins]       distance to goal (m)
   [n_bins + 1]   heading error to goal (rad, goal bearing minus yaw, wrapped to [-pi, pi])
-  [n_bins + 2:]  previous command (v in m/s, w in rad/s)
+  [n_bins + 2:]  previous command (v in m/s, w in rad/s): the last action's; with
+                 action_latency=1 the one the robot executes next
 """
 
 from __future__ import annotations
@@ -32,16 +40,22 @@ from jax import numpy as jp
 from mujoco import mjx
 
 from irm_nav import geometry, robot, sensors
-from irm_nav.config import ConfigError, require
+from irm_nav.config import ConfigError, require, require_range
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
 SCENES = ASSETS / "scenes"
 
 # Episode outcomes, as stored in state.info["outcome"].
 RUNNING, GOAL, COLLISION, TIMEOUT = 0, 1, 2, 3
-# userdata slots (see module docstring).
-_ODOMETER, _V_PREV, _W_PREV, _V_SET, _W_SET = range(5)
-_NUSERDATA = 5
+# userdata slots (see module docstring); scenes add theirs from NUSERDATA on.
+_ODOMETER, _V_PREV, _W_PREV, _V_SET, _W_SET, _LAYOUT, _FRICTION, _MASS = range(8)
+NUSERDATA = 8
+# A contact's friction is the larger of its two geoms' (the caster's priority keeps it
+# frictionless), so a drawn wheel-floor friction is written to both sides.
+_TRACTION_GEOMS = ("floor", "wheel_left_contact", "wheel_right_contact")
+# Where unused mocap obstacles wait: beyond any lidar range and any footprint.
+PARKED_XY = (1000.0, 1000.0)
+_SAFE_POINTS = 1024  # fallback start / goal points kept per layout
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +92,12 @@ class NavConfig:
     goal_dist_min: float = 1.0  # m, start-goal distance range
     goal_dist_max: float = 6.0
     sample_candidates: int = 64  # candidates drawn per sample (the first valid one is kept)
-    box_clearance: float = 1.5  # m from start and goal to each movable box (scenes with boxes)
+    box_clearance: float = 1.5  # m from start and goal to each movable box (scenes with boxes), along its whole path if it moves
+    # domain randomisation
+    lidar_dropout: float = 0.0  # probability that a beam reads max range (a lost return), per beam and scan
+    action_latency: int = 0  # control steps an action waits before the robot executes it: 0, or 1 (the previous action runs)
+    friction_range: tuple[float, ...] = ()  # wheeled: (low, high) wheel-floor sliding friction drawn per episode; (): the model's
+    mass_range: tuple[float, ...] = ()  # wheeled: (low, high) factor on every robot body's mass and inertia, drawn per episode
 
     def resolved_substeps(self) -> int:
         if self.substeps is not None:
@@ -95,6 +114,14 @@ class NavConfig:
         require(self.lidar_fov_deg <= 360, f"lidar_fov_deg must be <= 360, got {self.lidar_fov_deg}")
         for name in ("lidar_noise_std", "collision_margin", "start_clearance", "goal_clearance", "goal_dist_min", "box_clearance"):
             require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
+        require(0 <= self.lidar_dropout < 1, f"lidar_dropout must be in [0, 1), got {self.lidar_dropout}")
+        require(self.action_latency in (0, 1), f"action_latency must be 0 or 1 (control steps), got {self.action_latency}")
+        require_range("friction_range", self.friction_range, 0.01, optional=True)
+        require_range("mass_range", self.mass_range, 0.01, optional=True)
+        require(
+            self.dynamics == "wheeled" or not (self.friction_range or self.mass_range),
+            f"friction_range and mass_range need dynamics=wheeled (the planar base has no wheel contacts), got dynamics={self.dynamics}",
+        )
         require(
             self.goal_dist_min <= self.goal_dist_max,
             f"goal_dist_min ({self.goal_dist_min}) must be <= goal_dist_max ({self.goal_dist_max})",
@@ -113,15 +140,20 @@ class NavConfig:
         return Path(self.scene) if self.scene.endswith(".xml") else SCENES / f"{self.scene}.xml"
 
 
-def load_model(config: NavConfig) -> mujoco.MjModel:
-    """Compiles the scene for the chosen dynamics mode; errors name the file and MuJoCo's message."""
+def load_model(config: NavConfig, edit=None) -> mujoco.MjModel:
+    """Compiles the scene for the chosen dynamics mode, after `edit(spec)` (bodies a scene adds
+    in code); errors name the file and MuJoCo's message."""
     path = config.scene_path()
     try:
         spec = mujoco.MjSpec.from_file(str(path))
+        spec.nuserdata = NUSERDATA
+        if edit is not None:
+            edit(spec)
         if config.dynamics == "planar":
             robot.make_planar(spec)
-        spec.nuserdata = _NUSERDATA
         model = spec.compile()
+    except ConfigError:  # a scene's own check in `edit`: already one line
+        raise
     except ValueError as error:
         raise ConfigError(f"scene file {path} could not be loaded: {error}") from error
     model.opt.timestep = config.control_dt / config.resolved_substeps()
@@ -131,20 +163,24 @@ def load_model(config: NavConfig) -> mujoco.MjModel:
 class NavEnv(Env):
     """A Brax environment (functional reset / step over explicit state) for P3DX navigation."""
 
+    num_layouts = 1  # wall layouts an episode can draw (procedural_maze: many)
+
     def __init__(self, config: NavConfig):
         config.check()
         self.config = config
-        self.mj_model = load_model(config)
+        self.mj_model = load_model(config, self.edit_spec)
         self.mjx_model = mjx.put_model(self.mj_model)
         self.obstacles = geometry.find_obstacles(self.mj_model)
         self.lidar = sensors.make_lidar(
-            config.lidar_beams, math.radians(config.lidar_fov_deg), config.n_bins, config.lidar_max_range, config.lidar_noise_std
+            config.lidar_beams, math.radians(config.lidar_fov_deg), config.n_bins, config.lidar_max_range, config.lidar_noise_std,
+            config.lidar_dropout,
         )
         m = self.mj_model
         self._base = m.body("base").id
-        robot_bodies = np.flatnonzero(m.body_rootid == m.body_rootid[self._base])
+        self._robot_bodies = np.flatnonzero(m.body_rootid == m.body_rootid[self._base])
+        self._traction_geoms = np.array([m.geom(name).id for name in _TRACTION_GEOMS]) if config.friction_range else None
         try:
-            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=robot_bodies, mjx_model=self.mjx_model)
+            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=self._robot_bodies, mjx_model=self.mjx_model)
         except ValueError as error:
             raise ConfigError(f"scene {config.scene!r}: {error}") from error
         self._lidar_site = m.site("lidar").id
@@ -157,8 +193,7 @@ class NavEnv(Env):
         static = ~self.obstacles.movable
         self._static_obstacles = geometry.Obstacles(*(x[static] for x in self.obstacles))
         self._static_frames = geometry.obstacle_frames(self._static_obstacles, data.geom_xpos, data.geom_xmat)
-        self._safe_starts = self._safe_points(config.start_clearance)
-        self._safe_goals = self._safe_points(config.goal_clearance)
+        self._safe_starts, self._safe_goals = self._safe_points(config.start_clearance, config.goal_clearance)
         self._data0 = mjx.make_data(m)
 
     # -- Brax Env interface -------------------------------------------------------------
@@ -176,12 +211,18 @@ class NavEnv(Env):
         return "mjx"
 
     def reset(self, rng: jax.Array) -> State:
+        cfg = self.config
         k_pose, k_yaw, k_movable, k_obs, k_next = jax.random.split(rng, 5)
-        start, goal = self.sample_start_goal(k_pose)
+        layout, k_pose = self.draw_layout(k_pose)
+        start, goal = self.sample_start_goal(k_pose, layout)
         yaw = jax.random.uniform(k_yaw, (), minval=-jp.pi, maxval=jp.pi)
-        mocap_pos, mocap_quat = self.place_movable(k_movable, start, goal)
-        mocap_pos = mocap_pos.at[self._goal_mocap, :2].set(goal)
-        data = self._data0.replace(qpos=self._initial_qpos(start, yaw), mocap_pos=mocap_pos, mocap_quat=mocap_quat)
+        userdata = self._data0.userdata.at[_LAYOUT].set(layout)
+        if cfg.friction_range or cfg.mass_range:  # split only then: other configs keep their random streams
+            k_dynamics, k_next = jax.random.split(k_next)
+            userdata = self._draw_dynamics(k_dynamics, userdata)
+        mocap_pos = self._data0.mocap_pos.at[self._goal_mocap, :2].set(goal)
+        data = self._data0.replace(qpos=self._initial_qpos(start, yaw), mocap_pos=mocap_pos, userdata=userdata)
+        data = self.place_movable(k_movable, start, goal, data)
         # poses are all the observation and the collision test read; mjx.step recomputes the
         # rest from qpos / qvel, so the full mjx.forward would be wasted here (AutoReset runs
         # a reset for every environment at every step)
@@ -203,7 +244,9 @@ class NavEnv(Env):
         cfg = self.config
         v, w = robot.action_to_command(_as_float(jp.asarray(action)), cfg.v_max, cfg.w_max)
         before = state.pipeline_state
-        data = self._physics(before, jp.stack([v, w]))
+        # with latency the robot executes the previous action; the reward still scores this one
+        command = before.userdata[jp.array([_V_PREV, _W_PREV])] if cfg.action_latency else jp.stack([v, w])
+        data = self._physics(self.move_obstacles(before, before.time + cfg.control_dt), command)
         moved = jp.linalg.norm(data.xpos[self._base, :2] - before.xpos[self._base, :2])
         userdata = data.userdata.at[_ODOMETER].add(moved).at[_V_PREV].set(v).at[_W_PREV].set(w)
         data = data.replace(userdata=userdata)
@@ -266,46 +309,95 @@ class NavEnv(Env):
     def goal_position(self, data: mjx.Data) -> jp.ndarray:
         return data.mocap_pos[self._goal_mocap, :2]
 
-    def static_clearance(self, points: jp.ndarray) -> jp.ndarray:
-        """Signed distance (m) from points (..., 2) to the nearest static obstacle."""
+    def layout(self, data: mjx.Data) -> jp.ndarray:
+        """Index of the episode's wall layout (0 in scenes with one)."""
+        return data.userdata[_LAYOUT].astype(jp.int32)
+
+    def drawn_dynamics(self, data: mjx.Data) -> tuple[jp.ndarray, jp.ndarray]:
+        """The episode's wheel-floor friction and mass factor (0 where not randomised)."""
+        return data.userdata[_FRICTION], data.userdata[_MASS]
+
+    def draw_layout(self, rng: jax.Array) -> tuple[jp.ndarray, jax.Array]:
+        """(layout of a new episode, the key left for sampling the rest of it)."""
+        return jp.int32(0), rng
+
+    def static_clearance(self, points: jp.ndarray, layout=0) -> jp.ndarray:
+        """Signed distance (m) from points (..., 2) to the nearest obstacle that stays put
+        through an episode of `layout`: here the static walls (procedural_maze adds its layout's)."""
+        del layout
         return geometry.point_clearance(points, self._static_obstacles, *self._static_frames)
 
-    def sample_start_goal(self, rng: jax.Array) -> tuple[jp.ndarray, jp.ndarray]:
-        """A start with `start_clearance` and a goal with `goal_clearance`, inside the arena,
-        goal_dist_min <= |goal - start| <= goal_dist_max. Draws `sample_candidates` of each and
-        keeps the first valid one; if none is valid (vanishingly rare) it falls back to a
-        precomputed safe grid point, which keeps the clearance but not the distance range."""
+    def sample_start_goal(self, rng: jax.Array, layout=0) -> tuple[jp.ndarray, jp.ndarray]:
+        """A start with `start_clearance` and a goal with `goal_clearance` from the obstacles of
+        `layout`, inside the arena, goal_dist_min <= |goal - start| <= goal_dist_max. Draws
+        `sample_candidates` of each and keeps the first valid one; if none is valid (vanishingly
+        rare) it falls back to a precomputed safe grid point, which keeps the clearance but not
+        the distance range."""
         cfg = self.config
         k_start, k_start_safe, k_radius, k_angle, k_goal_safe = jax.random.split(rng, 5)
         n = cfg.sample_candidates
         starts = jax.random.uniform(k_start, (n, 2), minval=self.arena_lo, maxval=self.arena_hi)
         start = _first_valid(
-            starts, self.static_clearance(starts) >= cfg.start_clearance, _pick(k_start_safe, self._safe_starts)
+            starts, self.static_clearance(starts, layout) >= cfg.start_clearance, _pick(k_start_safe, self._safe_starts[layout])
         )
         radius = jax.random.uniform(k_radius, (n,), minval=cfg.goal_dist_min, maxval=cfg.goal_dist_max)
         angle = jax.random.uniform(k_angle, (n,), minval=-jp.pi, maxval=jp.pi)
         goals = start + radius[:, None] * jp.stack([jp.cos(angle), jp.sin(angle)], axis=-1)
         inside = jp.all((goals >= self.arena_lo) & (goals <= self.arena_hi), axis=-1)
-        valid = inside & (self.static_clearance(goals) >= cfg.goal_clearance)
-        goal = _first_valid(goals, valid, _pick(k_goal_safe, self._safe_goals))
+        valid = inside & (self.static_clearance(goals, layout) >= cfg.goal_clearance)
+        goal = _first_valid(goals, valid, _pick(k_goal_safe, self._safe_goals[layout]))
         return start, goal
 
-    def place_movable(self, rng: jax.Array, start: jp.ndarray, goal: jp.ndarray) -> tuple[jp.ndarray, jp.ndarray]:
-        """Poses of the mocap bodies for a new episode (scenes with movable obstacles override this)."""
+    def place_movable(self, rng: jax.Array, start: jp.ndarray, goal: jp.ndarray, data: mjx.Data) -> mjx.Data:
+        """`data` of a new episode (robot, goal and layout set) with its mocap obstacles placed
+        (scenes with movable obstacles override this)."""
         del rng, start, goal
-        return self._data0.mocap_pos, self._data0.mocap_quat
+        return data
+
+    def move_obstacles(self, data: mjx.Data, time: jp.ndarray) -> mjx.Data:
+        """`data` with the obstacles that move during an episode at their poses at `time` (s)
+        (dynamic_obstacles overrides this)."""
+        del time
+        return data
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        """Adds what a scene builds in code to its MJCF spec before it compiles."""
 
     # -- internals ----------------------------------------------------------------------
 
     def _initial_qpos(self, start: jp.ndarray, yaw: jp.ndarray) -> jp.ndarray:
         if self.config.dynamics == "planar":
             return jp.array([start[0], start[1], yaw])
-        quat = jp.array([jp.cos(0.5 * yaw), 0.0, 0.0, jp.sin(0.5 * yaw)])
-        return jp.concatenate([start, jp.zeros(1), quat, jp.zeros(self.mj_model.nq - 7)])
+        return jp.concatenate([start, jp.zeros(1), yaw_quat(yaw), jp.zeros(self.mj_model.nq - 7)])
+
+    def _draw_dynamics(self, rng: jax.Array, userdata: jp.ndarray) -> jp.ndarray:
+        cfg = self.config
+        k_friction, k_mass = jax.random.split(rng)
+        for slot, bounds, key in ((_FRICTION, cfg.friction_range, k_friction), (_MASS, cfg.mass_range, k_mass)):
+            if bounds:
+                userdata = userdata.at[slot].set(jax.random.uniform(key, (), minval=bounds[0], maxval=bounds[1]))
+        return userdata
+
+    def _dynamics_model(self, data: mjx.Data) -> mjx.Model:
+        """The model with the episode's drawn friction and mass. Fields that depend on `data`
+        make the model per environment under vmap, as MuJoCo Playground's domain randomisation
+        does with a batched model, but drawn at every reset instead of once per environment.
+        The constants MuJoCo derives from masses when a model compiles (`*_invweight0`, which
+        only scale constraint softness) keep their nominal values."""
+        cfg = self.config
+        model, fields = self.mjx_model, {}
+        if cfg.friction_range:
+            fields["geom_friction"] = model.geom_friction.at[self._traction_geoms, 0].set(data.userdata[_FRICTION])
+        if cfg.mass_range:
+            scale = data.userdata[_MASS]
+            fields["body_mass"] = model.body_mass.at[self._robot_bodies].multiply(scale)
+            fields["body_inertia"] = model.body_inertia.at[self._robot_bodies].multiply(scale)
+        return model.tree_replace(fields) if fields else model
 
     def _physics(self, data: mjx.Data, command: jp.ndarray) -> mjx.Data:
         """`substeps` physics steps; the servo set-point ramps toward `command` (v, w)."""
         cfg = self.config
+        model = self._dynamics_model(data)
         planar = cfg.dynamics == "planar"
         dt = self.mj_model.opt.timestep
         max_step = jp.array([cfg.accel_max * dt, cfg.alpha_max * dt])
@@ -322,11 +414,11 @@ class NavEnv(Env):
             else:
                 ctrl = robot.wheel_speeds(v, w)
             data = data.replace(ctrl=ctrl, userdata=data.userdata.at[slots].set(setpoint))
-            return mjx.step(self.mjx_model, data), None
+            return mjx.step(model, data), None
 
         data, _ = jax.lax.scan(substep, data, None, length=self._substeps)
         # mjx.step leaves poses from before its last integration: refresh them for the lidar
-        return mjx.kinematics(self.mjx_model, data)
+        return mjx.kinematics(model, data)
 
     def _observe(self, data: mjx.Data, rng: jax.Array) -> tuple[jp.ndarray, dict]:
         cfg = self.config
@@ -356,15 +448,41 @@ class NavEnv(Env):
             **{f"reward/{n}": terms.get(n, zero) for n in names},
         }
 
-    def _safe_points(self, clearance: float) -> jp.ndarray:
-        """Grid points (5 cm spacing) with at least `clearance` from every static obstacle."""
+    def _safe_points(self, *clearances: float) -> list[jp.ndarray]:
+        """Per clearance, (num_layouts, _SAFE_POINTS, 2): for each layout, grid points (5 cm
+        spacing) with that clearance from every obstacle that stays put, spread over all such."""
         xs = np.arange(self.arena_lo[0], self.arena_hi[0], 0.05) + 0.025
         ys = np.arange(self.arena_lo[1], self.arena_hi[1], 0.05) + 0.025
         grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2).astype(np.float32)
-        ok = np.asarray(self.static_clearance(jp.asarray(grid))) >= clearance
-        if not ok.any():
-            raise ConfigError(f"scene {self.config.scene!r} has no free point with clearance {clearance} m")
-        return jp.asarray(grid[ok])
+        per_layout = jax.jit(lambda layouts: jax.lax.map(lambda layout: self.static_clearance(jp.asarray(grid), layout), layouts))
+        distance = np.asarray(per_layout(jp.arange(self.num_layouts)))
+        out = []
+        for clearance in clearances:
+            points = []
+            for layout, free in enumerate(distance >= clearance):
+                if not free.any():
+                    raise ConfigError(f"scene {self.config.scene!r} (layout {layout}) has no free point with clearance {clearance} m")
+                points.append(grid[free][np.linspace(0, free.sum() - 1, _SAFE_POINTS).round().astype(int)])
+            out.append(jp.asarray(np.stack(points)))
+        return out
+
+
+def mocap_obstacles(model: mujoco.MjModel, prefix: str) -> tuple[np.ndarray, jp.ndarray]:
+    """Mocap ids of the bodies named `prefix`*, and the reach (m) of each one's geom from its
+    centre: a box's half footprint diagonal or a disc's radius, so that it stays clear of walls
+    at any yaw."""
+    bodies = [b for b in range(model.nbody) if model.body(b).name.startswith(prefix) and model.body_mocapid[b] >= 0]
+    geoms = [next(g for g in range(model.ngeom) if model.geom_bodyid[g] == b) for b in bodies]
+    size = model.geom_size[geoms]
+    is_box = model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_BOX
+    reach = np.where(is_box, np.linalg.norm(size[:, :2], axis=-1), size[:, 0])
+    return np.array([model.body_mocapid[b] for b in bodies], int), jp.asarray(reach, jp.float32)
+
+
+def yaw_quat(yaw: jp.ndarray) -> jp.ndarray:
+    """Quaternions (..., 4) of rotations by `yaw` about z."""
+    zero = jp.zeros_like(yaw)
+    return jp.stack([jp.cos(0.5 * yaw), zero, zero, jp.sin(0.5 * yaw)], axis=-1)
 
 
 def _first_valid(candidates: jp.ndarray, valid: jp.ndarray, fallback: jp.ndarray) -> jp.ndarray:

@@ -1,10 +1,9 @@
 """`random_boxes`: a few interior walls plus boxes re-placed every episode (the lineage's world)."""
 
 import jax
-import numpy as np
 from jax import numpy as jp
 
-from irm_nav.envs.nav_env import NavConfig, NavEnv
+from irm_nav.envs.nav_env import NavConfig, NavEnv, mocap_obstacles, yaw_quat
 
 
 def default_config() -> NavConfig:
@@ -17,16 +16,10 @@ class RandomBoxes(NavEnv):
 
     def __init__(self, config: NavConfig):
         super().__init__(config)
-        m = self.mj_model
-        boxes = [b for b in range(m.nbody) if m.body(b).name.startswith("box") and m.body_mocapid[b] >= 0]
-        self._box_mocap = np.array([m.body_mocapid[b] for b in boxes])
-        # half diagonal of each box's footprint: the box stays clear of walls at any yaw
-        geoms = [next(g for g in range(m.ngeom) if m.geom_bodyid[g] == b) for b in boxes]
-        self._box_reach = jp.asarray(np.linalg.norm(m.geom_size[geoms, :2], axis=-1), jp.float32)
+        self._box_mocap, self._box_reach = mocap_obstacles(self.mj_model, "box")
 
-    def place_movable(self, rng, start, goal):
+    def place_movable(self, rng, start, goal, data):
         cfg = self.config
-        mocap_pos, mocap_quat = super().place_movable(rng, start, goal)
         n = cfg.sample_candidates
         k_pos, k_yaw = jax.random.split(rng)
         nbox = len(self._box_mocap)
@@ -39,7 +32,5 @@ class RandomBoxes(NavEnv):
         index = jp.where(jp.any(valid, axis=-1), jp.argmax(valid, axis=-1), jp.argmax(score, axis=-1))
         chosen = jp.take_along_axis(candidates, index[:, None, None], axis=1)[:, 0]
         yaw = jax.random.uniform(k_yaw, (nbox,), minval=-jp.pi, maxval=jp.pi)
-        quat = jp.stack([jp.cos(0.5 * yaw), jp.zeros(nbox), jp.zeros(nbox), jp.sin(0.5 * yaw)], axis=-1)
-        mocap_pos = mocap_pos.at[self._box_mocap, :2].set(chosen)
-        mocap_quat = mocap_quat.at[self._box_mocap].set(quat)
-        return mocap_pos, mocap_quat
+        mocap_pos = data.mocap_pos.at[self._box_mocap, :2].set(chosen)
+        return data.replace(mocap_pos=mocap_pos, mocap_quat=data.mocap_quat.at[self._box_mocap].set(yaw_quat(yaw)))
