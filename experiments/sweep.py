@@ -206,7 +206,8 @@ def seeds_of(sweep: SweepConfig, config: train.TrainConfig) -> list[int]:
 
 class Program(NamedTuple):
     """One program compiled: its trainer, the AOT-compiled init, chunk and test functions,
-    and the keys and `Hyper` values of its runs (cell r // seeds, seed r % seeds)."""
+    the keys and `Hyper` values of its runs (cell r // seeds, seed r % seeds), and per
+    EVAL_SCENES spec the scene and its compiled test (state -> episodes of every run)."""
 
     trainer: train.Trainer
     init: typing.Callable
@@ -214,6 +215,7 @@ class Program(NamedTuple):
     evaluate: typing.Callable
     keys: jax.Array
     hypers: Hyper
+    elsewhere: tuple[tuple[str, envs.NavEnv, typing.Callable], ...]
     compile_s: float
 
 
@@ -225,7 +227,12 @@ def compile_program(sweep: SweepConfig, cells: list[Cell]) -> Program:
     hypers = jax.tree.map(lambda *xs: jp.stack(xs), *(train.hyper_from_config(cell.config) for cell, _ in runs))
     split_runs = sweep.device_count() if sweep.parallel == "seeds" else 1
     init, chunk, evaluate = distributed.compile_runs(trainer, train.make_evaluate(trainer, sweep.trace_episodes), keys, hypers, split_runs)
-    return Program(trainer, init, chunk, evaluate, keys, hypers, time.perf_counter() - t0)
+    elsewhere = []
+    for spec in sweep.eval_scenes:
+        env = envs.make_from_spec(spec, trainer.config.env_kwargs())
+        test = jax.jit(jax.vmap(train.make_evaluate(trainer._replace(env=env)))).lower(init.out_info).compile()
+        elsewhere.append((spec, env, test))
+    return Program(trainer, init, chunk, evaluate, keys, hypers, tuple(elsewhere), time.perf_counter() - t0)
 
 
 def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shortest_cache: dict, label: str, progress: bool = True) -> list[dict]:
@@ -256,12 +263,13 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shorte
 
     episodes = jax.device_get(compiled.evaluate(state))
     problems = [train.find_nan(last[r], jax.tree.map(itemgetter(r), state)) for r in range(runs)]
-    pairs = (cells[0].scene, np.asarray(episodes["start"][0]).tobytes(), np.asarray(episodes["goal"][0]).tobytes())
-    if pairs not in shortest_cache:  # every run of every program tests the same pairs of a scene
-        shortest_cache[pairs] = shortest_success_paths(trainer.env, jax.tree.map(itemgetter(0), episodes), FreeSpaceGrid(trainer.env))
-    shortest = shortest_cache[pairs]
+    shortest = _shortest_paths(shortest_cache, cells[0].scene, trainer.env, episodes)
     per_run = [summarize(jax.tree.map(itemgetter(r), episodes), shortest) for r in range(runs)]
-    elsewhere = evaluate_elsewhere(sweep, trainer, state, shortest_cache)
+    elsewhere = {}
+    for spec, env, test in compiled.elsewhere:
+        there = jax.device_get(test(state))
+        paths = _shortest_paths(shortest_cache, spec, env, there)
+        elsewhere[spec] = [summarize(jax.tree.map(itemgetter(r), there), paths) for r in range(runs)]
     t3 = time.perf_counter()
 
     program = {
@@ -302,19 +310,14 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shorte
     return out
 
 
-def evaluate_elsewhere(sweep: SweepConfig, trainer: train.Trainer, state, shortest_cache: dict) -> dict[str, list[dict]]:
-    """Per EVAL_SCENES spec, the test summary of each run of a program there (the test
-    protocol, vmapped over runs), with SPL from shortest paths in that scene."""
-    out = {}
-    for spec in sweep.eval_scenes:
-        tester = trainer._replace(env=envs.make_from_spec(spec, trainer.config.env_kwargs()))
-        episodes = jax.device_get(jax.jit(jax.vmap(train.make_evaluate(tester)))(state))
-        first = jax.tree.map(itemgetter(0), episodes)
-        pairs = (spec, np.asarray(first["start"]).tobytes(), np.asarray(first["goal"]).tobytes())
-        if pairs not in shortest_cache:
-            shortest_cache[pairs] = shortest_success_paths(tester.env, first, FreeSpaceGrid(tester.env))
-        out[spec] = [summarize(jax.tree.map(itemgetter(r), episodes), shortest_cache[pairs]) for r in range(len(episodes["outcome"]))]
-    return out
+def _shortest_paths(cache: dict, scene: str, env, episodes: dict) -> np.ndarray:
+    """The shortest paths of the test pairs of `episodes` (runs first) in `env`'s free space:
+    every run of every program tests the same pairs of a scene, so each is found once."""
+    first = jax.tree.map(itemgetter(0), episodes)
+    pairs = (scene, np.asarray(first["start"]).tobytes(), np.asarray(first["goal"]).tobytes())
+    if pairs not in cache:
+        cache[pairs] = shortest_success_paths(env, first, FreeSpaceGrid(env))
+    return cache[pairs]
 
 
 def _traces(episodes: dict, run: int) -> list[dict]:
