@@ -1,10 +1,11 @@
-"""Batched ray casting: every beam against every lidar-visible geom in one broadcast.
+"""Batched ray casting: every beam against every lidar-visible geom, in one fused computation.
 
 Vmapped `mjx.ray` maps each beam into the frame of every geom of the model (robot parts and
 floor included) and tests them one by one. Here the geoms a lidar can hit are chosen once,
-when the scene is built; each step maps the ray origin and directions into those geoms'
-frames once (poses of static geoms are constants), intersects all (geom, beam) pairs by
-broadcasting, and keeps the nearest hit per beam.
+when the scene is built. A few static geoms (walls) of a type are cast one by one with their
+poses and sizes as constants of the program; geoms that move, and static geoms in large
+numbers, are cast together by broadcasting over (geom, beam); the nearest hit per beam is
+kept.
 
 Semantics follow MuJoCo's `mj_ray` (which `mjx.ray` also follows): a geom is visible if its
 group is in `geomgroup`, it is not on an excluded body, and its (material) alpha is not 0;
@@ -93,23 +94,47 @@ def make_scene(model: mujoco.MjModel, geomgroup: Sequence[int], bodyexclude: Seq
     return RayScene(tuple(sets))
 
 
+# Up to this many static geoms of one type are cast one by one with their poses as literals:
+# one fused loop with no reduction, and rotation entries that are exactly 0 (walls aligned
+# with the axes, upright boxes) drop out. On the CPU at 1,024 envs this was 2.5-3x faster
+# than broadcasting for 10-16 boxes, but 2.5x slower (and compiled 16x longer) for 204.
+UNROLL_MAX = 32
+
+
 def cast(scene: RayScene, geom_xpos: jp.ndarray, geom_xmat: jp.ndarray, origin: jp.ndarray, directions: jp.ndarray) -> jp.ndarray:
     """Distance (B,) along each unit world-frame ray (B, 3) from `origin` (3,) to the nearest
     visible geom; inf where a ray hits nothing. `geom_xpos` / `geom_xmat` are mjx.Data's,
     read only for geoms that move."""
     nearest = jp.full(directions.shape[:-1], jp.inf, directions.dtype)
+    d = tuple(directions[:, j] for j in range(3))
     for s in scene.sets:
-        moving = s.ids[len(s.static_pos) :]
-        pos = jp.concatenate([jp.asarray(s.static_pos), geom_xpos[moving]])
-        mat = jp.concatenate([jp.asarray(s.static_mat), geom_xmat[moving].reshape(-1, 3, 3)])
-        offset = jp.einsum("kji,kj->ki", mat, origin - pos)  # (K, 3): K small products
-        pnt = tuple(offset[:, i, None] for i in range(3))  # (K, 1) each
-        # x_i = sum_j mat[j, i] d_j written out, so that XLA fuses the whole (K, B) computation
-        # into the final min and never stores a (K, B, 3) array
-        vec = tuple(sum(mat[:, j, i, None] * directions[None, :, j] for j in range(3)) for i in range(3))  # (K, B) each
-        size = tuple(jp.asarray(s.size[:, i, None]) for i in range(3))
-        nearest = jp.minimum(nearest, jp.min(_INTERSECT[s.kind](size, pnt, vec), axis=0))
+        intersect = _INTERSECT[s.kind]
+        unrolled = len(s.static_pos) if len(s.static_pos) <= UNROLL_MAX else 0
+        for pos, mat, size in zip(s.static_pos[:unrolled], s.static_mat[:unrolled], s.size):
+            rel = origin - jp.asarray(pos)
+            pnt = _into_frame(mat, tuple(rel[j] for j in range(3)))
+            nearest = jp.minimum(nearest, intersect(tuple(float(h) for h in size), pnt, _into_frame(mat, d)))
+        if len(s.ids) > unrolled:  # the geoms that move, and static ones in large numbers
+            moving = s.ids[len(s.static_pos) :]
+            pos = jp.concatenate([jp.asarray(s.static_pos[unrolled:]), geom_xpos[moving]])
+            mat = jp.concatenate([jp.asarray(s.static_mat[unrolled:]), geom_xmat[moving].reshape(-1, 3, 3)])
+            nearest = jp.minimum(nearest, _broadcast(intersect, s.size[unrolled:], pos, mat, origin, d))
     return nearest
+
+
+def _into_frame(mat: np.ndarray, x: tuple) -> tuple:
+    """x_i = sum_j mat[j, i] x_j for a constant rotation `mat`, leaving out its zero entries."""
+    return tuple(sum(float(mat[j, i]) * x[j] for j in range(3) if mat[j, i] != 0.0) for i in range(3))
+
+
+def _broadcast(intersect, size: np.ndarray, pos: jp.ndarray, mat: jp.ndarray, origin: jp.ndarray, d: tuple) -> jp.ndarray:
+    """Nearest hit (B,) over K geoms of one type with poses pos (K, 3), mat (K, 3, 3)."""
+    offset = jp.einsum("kji,kj->ki", mat, origin - pos)  # (K, 3): K small products
+    pnt = tuple(offset[:, i, None] for i in range(3))  # (K, 1) each
+    # x_i = sum_j mat[j, i] d_j written out, so that XLA fuses the whole (K, B) computation
+    # into the final min and never stores a (K, B, 3) array
+    vec = tuple(sum(mat[:, j, i, None] * d[j][None] for j in range(3)) for i in range(3))  # (K, B) each
+    return jp.min(intersect(tuple(jp.asarray(size[:, i, None]) for i in range(3)), pnt, vec), axis=0)
 
 
 # Each takes the geom's size, the ray origin and the ray directions in the geom's frame as

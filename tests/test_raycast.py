@@ -13,7 +13,7 @@ from tests.conftest import to_mujoco
 GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)
 
 # Every supported type at a random-looking orientation, static and moving (a mocap body and a
-# hinged body), plus geoms the lidar must NOT see: group 3, alpha 0, on the excluded body.
+# hinged body; the batched caster has one code path for each), plus geoms the lidar must NOT see: group 3, alpha 0, on the excluded body.
 ZOO = """
 <mujoco>
   <default><geom contype="0" conaffinity="0"/></default>
@@ -34,6 +34,8 @@ ZOO = """
     <body name="arm" pos="0 0 0.5">
       <joint name="hinge" type="hinge" axis="0 0 1"/>
       <geom type="capsule" fromto="0.8 0 0 1.4 0 0" size="0.1" material="m"/>
+      <geom type="sphere" pos="-1.2 0 0" size="0.2" material="m"/>
+      <geom type="ellipsoid" pos="0 1.2 0.1" size="0.3 0.15 0.2" euler="20 0 40" material="m"/>
     </body>
     <body name="self" pos="0 0 0"><geom type="sphere" size="0.5" material="m"/></body>
   </worldbody>
@@ -60,8 +62,12 @@ def random_rays(rng, n: int, spread: float = 3.0):
     return origins.astype(np.float32), (directions / np.linalg.norm(directions, axis=-1, keepdims=True)).astype(np.float32)
 
 
-def test_zoo_matches_mjx_ray_and_mj_ray(zoo):
+@pytest.mark.parametrize("static_geoms", ["one by one", "broadcast"])
+def test_zoo_matches_mjx_ray_and_mj_ray(zoo, static_geoms, monkeypatch):
     model, mjx_model, exclude, casters = zoo
+    if static_geoms == "broadcast":  # the path of scenes with more than UNROLL_MAX static geoms of a type
+        monkeypatch.setattr(raycast, "UNROLL_MAX", 0)
+        casters = {**casters, "batched": jax.jit(sensors.make_caster("batched", model, [exclude]))}
     rng = np.random.default_rng(0)
     origins, directions = random_rays(rng, 40)
     hits = 0
@@ -86,10 +92,10 @@ def test_zoo_selects_the_visible_geoms(zoo):
     model, _, _, _ = zoo
     scene = raycast.make_scene(model, sensors.LIDAR_GEOMGROUP, [model.body("self").id])
     visible = sorted(int(g) for s in scene.sets for g in s.ids)
-    # 8 world geoms + the mocap box + the arm; not group 3, not the two transparent boxes, not "self"
-    assert len(visible) == 10
+    # 8 world geoms + the mocap box + the arm's 3; not group 3, not the two transparent boxes, not "self"
+    assert len(visible) == 12
     kinds = {raycast.SUPPORTED[s.kind]: (len(s.ids), len(s.static_pos)) for s in scene.sets}
-    assert kinds == {"plane": (2, 2), "sphere": (1, 1), "capsule": (3, 2), "ellipsoid": (1, 1), "box": (3, 2)}
+    assert kinds == {"plane": (2, 2), "sphere": (2, 1), "capsule": (3, 2), "ellipsoid": (2, 1), "box": (3, 2)}
 
 
 def test_unsupported_geom_type_is_named():
