@@ -2,10 +2,9 @@
 
 Vmapped `mjx.ray` maps each beam into the frame of every geom of the model (robot parts and
 floor included) and tests them one by one. Here the geoms a lidar can hit are chosen once,
-when the scene is built. A few static geoms (walls) of a type are cast one by one with their
-poses and sizes as constants of the program; geoms that move, and static geoms in large
-numbers, are cast together by broadcasting over (geom, beam); the nearest hit per beam is
-kept.
+when the scene is built. Up to UNROLL_MAX geoms of a type are cast one by one, the poses of
+static ones (walls) being constants of the program; more are cast together by broadcasting
+over (geom, beam). The nearest hit per beam is kept.
 
 Semantics follow MuJoCo's `mj_ray` (which `mjx.ray` also follows): a geom is visible if its
 group is in `geomgroup`, it is not on an excluded body, and its (material) alpha is not 0;
@@ -94,10 +93,12 @@ def make_scene(model: mujoco.MjModel, geomgroup: Sequence[int], bodyexclude: Seq
     return RayScene(tuple(sets))
 
 
-# Up to this many static geoms of one type are cast one by one with their poses as literals:
-# one fused loop with no reduction, and rotation entries that are exactly 0 (walls aligned
-# with the axes, upright boxes) drop out. On the CPU at 1,024 envs this was 2.5-3x faster
-# than broadcasting for 10-16 boxes, but 2.5x slower (and compiled 16x longer) for 204.
+# Up to this many geoms of one type are cast one by one: elementwise over beams, in one
+# fused loop with no reduction over geoms; static poses are literals of the program, so
+# rotation entries that are exactly 0 (walls aligned with the axes, upright boxes) drop out.
+# On the CPU at 1,024 envs, lidar alone: 3x faster than broadcasting in static_maze (16
+# static walls) and 2.5x in procedural_maze (16 moving walls), but 2.5x slower, with a 16x
+# longer compile, for 204 static boxes.
 UNROLL_MAX = 32
 
 
@@ -108,23 +109,24 @@ def cast(scene: RayScene, geom_xpos: jp.ndarray, geom_xmat: jp.ndarray, origin: 
     nearest = jp.full(directions.shape[:-1], jp.inf, directions.dtype)
     d = tuple(directions[:, j] for j in range(3))
     for s in scene.sets:
-        intersect = _INTERSECT[s.kind]
-        unrolled = len(s.static_pos) if len(s.static_pos) <= UNROLL_MAX else 0
-        for pos, mat, size in zip(s.static_pos[:unrolled], s.static_mat[:unrolled], s.size):
-            rel = origin - jp.asarray(pos)
-            pnt = _into_frame(mat, tuple(rel[j] for j in range(3)))
-            nearest = jp.minimum(nearest, intersect(tuple(float(h) for h in size), pnt, _into_frame(mat, d)))
-        if len(s.ids) > unrolled:  # the geoms that move, and static ones in large numbers
-            moving = s.ids[len(s.static_pos) :]
-            pos = jp.concatenate([jp.asarray(s.static_pos[unrolled:]), geom_xpos[moving]])
-            mat = jp.concatenate([jp.asarray(s.static_mat[unrolled:]), geom_xmat[moving].reshape(-1, 3, 3)])
-            nearest = jp.minimum(nearest, _broadcast(intersect, s.size[unrolled:], pos, mat, origin, d))
+        intersect, moving = _INTERSECT[s.kind], s.ids[len(s.static_pos) :]
+        if len(s.ids) <= UNROLL_MAX:
+            poses = [*zip(s.static_pos, s.static_mat), *((geom_xpos[g], geom_xmat[g].reshape(3, 3)) for g in moving)]
+            for (pos, mat), size in zip(poses, s.size):
+                rel = origin - pos
+                pnt = _into_frame(mat, tuple(rel[j] for j in range(3)))
+                nearest = jp.minimum(nearest, intersect(tuple(float(h) for h in size), pnt, _into_frame(mat, d)))
+        else:
+            pos = jp.concatenate([jp.asarray(s.static_pos), geom_xpos[moving]])
+            mat = jp.concatenate([jp.asarray(s.static_mat), geom_xmat[moving].reshape(-1, 3, 3)])
+            nearest = jp.minimum(nearest, _broadcast(intersect, s.size, pos, mat, origin, d))
     return nearest
 
 
-def _into_frame(mat: np.ndarray, x: tuple) -> tuple:
-    """x_i = sum_j mat[j, i] x_j for a constant rotation `mat`, leaving out its zero entries."""
-    return tuple(sum(float(mat[j, i]) * x[j] for j in range(3) if mat[j, i] != 0.0) for i in range(3))
+def _into_frame(mat, x: tuple) -> tuple:
+    """x_i = sum_j mat[j, i] x_j; the zero entries of a constant (numpy) rotation are left out."""
+    constant = isinstance(mat, np.ndarray)
+    return tuple(sum(mat[j, i] * x[j] for j in range(3) if not constant or mat[j, i] != 0.0) for i in range(3))
 
 
 def _broadcast(intersect, size: np.ndarray, pos: jp.ndarray, mat: jp.ndarray, origin: jp.ndarray, d: tuple) -> jp.ndarray:

@@ -62,10 +62,10 @@ def random_rays(rng, n: int, spread: float = 3.0):
     return origins.astype(np.float32), (directions / np.linalg.norm(directions, axis=-1, keepdims=True)).astype(np.float32)
 
 
-@pytest.mark.parametrize("static_geoms", ["one by one", "broadcast"])
-def test_zoo_matches_mjx_ray_and_mj_ray(zoo, static_geoms, monkeypatch):
+@pytest.mark.parametrize("geoms", ["one by one", "broadcast"])
+def test_zoo_matches_mjx_ray_and_mj_ray(zoo, geoms, monkeypatch):
     model, mjx_model, exclude, casters = zoo
-    if static_geoms == "broadcast":  # the path of scenes with more than UNROLL_MAX static geoms of a type
+    if geoms == "broadcast":  # the path of scenes with more than UNROLL_MAX geoms of a type
         monkeypatch.setattr(raycast, "UNROLL_MAX", 0)
         casters = {**casters, "batched": jax.jit(sensors.make_caster("batched", model, [exclude]))}
     rng = np.random.default_rng(0)
