@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import functools
+import json
 import tempfile
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -13,6 +15,7 @@ import pytest
 from jax import numpy as jp
 from mujoco import mjx
 
+from experiments import sweep
 from irm_nav import envs, train
 
 # Identical programs built by different tests (each training run rebuilds its step) compile once.
@@ -59,11 +62,47 @@ def to_mujoco(env: envs.NavEnv, data) -> mujoco.MjData:
     return d
 
 
+# The training tests' runs: the empty arena, 1,600 env steps (two calls of the test preset).
+TINY = dict(env="empty", total_env_steps=1_600, env_overrides=("max_steps=60",))
+
+
+def tiny_run_config(**overrides) -> train.TrainConfig:
+    """TINY irm_td3, a checkpoint after each call, updates from the second call on
+    (learning_starts is one step past the first)."""
+    return train.make_config("test", **TINY, checkpoint_every_s=0.0, eval_every_calls=0, learning_starts=801, **overrides)
+
+
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
-    """(run folder, config) of a td3 run of one call on the empty arena, checkpointed as
-    `python -m irm_nav.train` leaves it: for the evaluation and render tools."""
-    config = train.make_config("test", env="empty", algo="td3", total_env_steps=800, eval_episodes=16, env_overrides=("max_steps=40",))
+    """(run folder, config) of `tiny_run_config()` as `python -m irm_nav.train` leaves it: for
+    the evaluation and render tools, and the uninterrupted run that tests/test_train.py
+    compares a killed and resumed one with."""
+    config = tiny_run_config()
     out = tmp_path_factory.mktemp("runs")
     train.run(config, out=out, progress=False)
     return out / train.run_name(config), config
+
+
+# The small sweep of tests/test_sweep.py, which tests/test_ray_sweep.py runs again on Ray
+# and compares cell by cell: one program, td3 with two actor learning rates x 2 seeds,
+# vmapped together, also tested on held-out mazes.
+SMALL_SWEEP = ["--quick", "NAME=ci", "METHODS=td3", "SCENES=empty", "actor_lr=0.001|0.003", "env.max_steps=30",
+               "STEPS=800", "EPISODES=12", "TRACE=2", "BOOTSTRAP=100", "EVAL_SCENES=procedural_maze:test"]
+SMALL_SWEEP_CELLS = ["empty-dense-td3-actor_lr=0.001", "empty-dense-td3-actor_lr=0.003"]
+
+
+class SweepRun(NamedTuple):
+    args: list[str]  # SMALL_SWEEP with its OUT=
+    folder: Path  # OUT/NAME
+    result: dict  # what sweep.main returned
+    cells: dict  # cell id -> its record as the run wrote it (tests may change the folder later)
+
+
+@pytest.fixture(scope="session")
+def small_sweep(tmp_path_factory) -> SweepRun:
+    out = tmp_path_factory.mktemp("sweep")
+    args = [*SMALL_SWEEP, f"OUT={out}"]
+    result = sweep.main(args)
+    folder = out / "ci"
+    cells = {i: json.loads((folder / "cells" / f"{i}.json").read_text()) for i in SMALL_SWEEP_CELLS}
+    return SweepRun(args, folder, result, cells)

@@ -13,19 +13,19 @@ from irm_nav.evaluation import METRICS
 
 def test_evaluate_writes_every_figure(tiny_run, tmp_path, capsys):
     run_dir, config = tiny_run
-    result = evaluate.main([f"RUN={run_dir}", "ALGO=td3", "ENV=empty", "EPISODES=24", f"OUT={tmp_path / 'eval.json'}"])
+    result = evaluate.main([f"RUN={run_dir}", "ALGO=irm_td3", "ENV=empty", "EPISODES=24", f"OUT={tmp_path / 'eval.json'}"])
     saved = json.loads((tmp_path / "eval.json").read_text())
-    assert (saved["checkpoint_step"], saved["env_steps"], saved["algo"], saved["env"]) == (1, 800, "td3", "empty")
-    assert saved["protocol"] == {"episodes": 24, "eval_seed": config.eval_seed, "max_steps": 40, "policy": "deterministic"}
+    assert (saved["checkpoint_step"], saved["env_steps"], saved["algo"], saved["env"]) == (2, 1600, "irm_td3", "empty")
+    assert saved["protocol"] == {"episodes": 24, "eval_seed": config.eval_seed, "max_steps": 60, "policy": "deterministic"}
     figures = saved["metrics"]
     for metric in METRICS:
         assert metric.key in figures and len(figures[f"{metric.key}_ci"]) == 2, metric.key
     assert figures["episodes"] == 24 == figures["successes"] + figures["collisions"] + figures["timeouts"]
     assert figures["spl_episodes"] == 24  # every pair of the empty arena has a path
     assert saved["shortest_path"] == {"grid_resolution_m": 0.05, "clearance_m": pytest.approx(0.1905), "pairs_without_path": 0}
-    assert saved["config"]["algo"] == "td3" and saved["versions"]["jax"] == jax.__version__ and saved["device"].startswith("cpu")
+    assert saved["config"]["algo"] == "irm_td3" and saved["versions"]["jax"] == jax.__version__ and saved["device"].startswith("cpu")
     printed = capsys.readouterr().out
-    for text in ("checkpoint 1 (800 env steps); 24 episodes", "success rate (SR)", "timeouts (rate)", "SPL", "eval.json"):
+    for text in ("checkpoint 2 (1,600 env steps); 24 episodes", "success rate (SR)", "timeouts (rate)", "SPL", "eval.json"):
         assert text in printed
     again = evaluate.run(run_dir, out=tmp_path / "again.json", eval_episodes=24)
     assert records.jsonable(again["metrics"]) == records.jsonable(result["metrics"])  # same checkpoint, same pairs
@@ -33,19 +33,19 @@ def test_evaluate_writes_every_figure(tiny_run, tmp_path, capsys):
 
 def test_errors_are_one_line_not_tracebacks(tiny_run, tmp_path, capsys):
     run_dir, _ = tiny_run
-    swapped = tmp_path / "swapped"  # the checkpoint of a td3 run under the config of an irm_td3 run
+    swapped = tmp_path / "swapped"  # the checkpoint of an irm_td3 run under the config of a td3 run
     shutil.copytree(run_dir, swapped)
     config = json.loads((swapped / "config.json").read_text())
-    (swapped / "config.json").write_text(json.dumps({**config, "algo": "irm_td3"}))
+    (swapped / "config.json").write_text(json.dumps({**config, "algo": "td3"}))
     cases = [
         ([f"RUN={tmp_path / 'nowhere'}"], "config.json not found: is"),
-        ([f"RUN={run_dir}", "ALGO=irm_td3"], "holds a run of td3 on empty, but ALGO=irm_td3 was asked for"),
-        ([f"RUN={run_dir}", "ENV=static_maze"], "holds a run of td3 on empty, but ENV=static_maze was asked for"),
+        ([f"RUN={run_dir}", "ALGO=td3"], "holds a run of irm_td3 on empty, but ALGO=td3 was asked for"),
+        ([f"RUN={run_dir}", "ENV=static_maze"], "holds a run of irm_td3 on empty, but ENV=static_maze was asked for"),
         ([f"RUN={run_dir}", "STEP=9"], "no checkpoint 9 in"),
         ([f"RUN={run_dir}", "EPISODES=0"], "eval_episodes must be >= 1, got 0"),
         (["EPISODES=5"], "RUN=<run folder> is required"),
         ([f"RUN={run_dir}", "SEED=1"], "unknown option SEED; valid options: RUN, ALGO"),
-        ([f"RUN={swapped}"], "does not fit the irm_td3 run on empty that"),
+        ([f"RUN={swapped}"], "does not fit the td3 run on empty that"),
         ([f"RUN={run_dir}", "SCENE=empty:test"], "scene spec 'empty:test': empty has one layout"),
     ]
     for argv, message in cases:

@@ -9,35 +9,27 @@ import pytest
 import ray
 
 from experiments import ray_sweep, sweep
+from tests.conftest import SMALL_SWEEP, SMALL_SWEEP_CELLS as IDS
 from tests.test_sweep import FILES
 
 # Ray starts its processes with fork + exec, which JAX warns about (there is no deadlock:
 # exec follows at once)
 pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
 
-# One program of two cells (two actor learning rates) x 2 seeds: the program of
-# tests/test_sweep.py, so the session compiles it once (the compilation cache of
-# tests/conftest.py, which the Ray workers share).
-ARGS = ["--quick", "NAME=ray", "METHODS=td3", "SCENES=empty", "actor_lr=0.001|0.003", "env.max_steps=30", "STEPS=800",
-        "EPISODES=12", "TRACE=2", "BOOTSTRAP=100"]
-IDS = ["empty-dense-td3-actor_lr=0.001", "empty-dense-td3-actor_lr=0.003"]
+# The sweep of tests/test_sweep.py (one program of two cells, two actor learning rates, x 2
+# seeds): its local run, the `small_sweep` fixture, is the reference, and the Ray workers
+# load its compiled programs from the compilation cache of tests/conftest.py.
+NAME = sweep.parse_args(SMALL_SWEEP).name  # the folder under OUT
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def read_cells(out: Path) -> dict:
-    return {i: json.loads((out / "ray" / "cells" / f"{i}.json").read_text()) for i in IDS}
+    return {i: json.loads((out / NAME / "cells" / f"{i}.json").read_text()) for i in IDS}
 
 
 def results(cell: dict) -> dict:
     """What a cell says about training and testing: all but timings and the machine."""
     return {k: v for k, v in cell.items() if k not in ("program", "device", "versions")}
-
-
-@pytest.fixture(scope="module")
-def local_cells(tmp_path_factory):
-    out = tmp_path_factory.mktemp("local")
-    assert sweep.main([*ARGS, f"OUT={out}"])["trained"] == IDS
-    return read_cells(out)
 
 
 @pytest.fixture(scope="module")
@@ -58,30 +50,32 @@ def cluster(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def ray_out(cluster, tmp_path_factory):
+def ray_out(small_sweep, cluster, tmp_path_factory):
+    """(OUT, result) of the Ray run; after the local one, so that its workers find its compiled programs."""
     out = tmp_path_factory.mktemp("ray")
-    result = sweep.main([*ARGS, f"OUT={out}", "--ray"])
+    result = sweep.main([*SMALL_SWEEP, f"OUT={out}", "--ray"])
     return out, result
 
 
-def test_ray_sweep_writes_the_cells_of_a_local_run_though_a_worker_dies(local_cells, cluster, ray_out):
+def test_ray_sweep_writes_the_cells_of_a_local_run_though_a_worker_dies(small_sweep, cluster, ray_out):
     out, result = ray_out
+    assert small_sweep.result["trained"] == IDS
     assert (result["trained"], result["skipped"], result["left"]) == (IDS, [], [])
     assert cluster.read_text().split() == IDS  # the worker exited before returning the trained cells; Ray ran the task again
     cells = read_cells(out)
     for i in IDS:
-        assert results(cells[i]) == results(local_cells[i]), i
+        assert results(cells[i]) == results(small_sweep.cells[i]), i
         assert cells[i]["program"]["cells"] == IDS and cells[i]["program"]["runs"] == 4
     for name in FILES:
-        assert (out / "ray" / name).stat().st_size > 0, name
+        assert (out / NAME / name).stat().st_size > 0, name
 
 
 def test_a_ray_rerun_keeps_the_saved_cells_and_sends_nothing(ray_out, capsys):
     out, _ = ray_out
-    folder = out / "ray" / "cells"
+    folder = out / NAME / "cells"
     saved = {path.name: path.stat().st_mtime_ns for path in folder.iterdir()}
     capsys.readouterr()
-    again = sweep.main([*ARGS, f"OUT={out}", "--ray"])
+    again = sweep.main([*SMALL_SWEEP, f"OUT={out}", "--ray"])
     assert (again["trained"], again["skipped"]) == ([], IDS)
     printed = capsys.readouterr().out
     assert "done before, skipped" in printed and "sent 0 programs to Ray" in printed

@@ -9,6 +9,7 @@ import pytest
 
 from experiments import sweep
 from irm_nav import records
+from tests.conftest import SMALL_SWEEP_CELLS
 
 FILES = ("table1.md", "table1.csv", "fig5_steps_hist.png", "fig6_timeouts.png", "learning_curves.png", "trajectories.png", "summary.json")
 
@@ -56,14 +57,11 @@ def test_bad_options_stop_before_compiling_with_one_line(argv, message, capsys):
     assert message in err and "\n" not in err
 
 
-def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, capsys):
-    # one program: td3 with two actor learning rates x 2 seeds, vmapped together, also tested on held-out mazes
-    args = ["--quick", f"OUT={tmp_path}", "NAME=ci", "METHODS=td3", "SCENES=empty", "actor_lr=0.001|0.003", "env.max_steps=30",
-            "STEPS=800", "EPISODES=12", "TRACE=2", "BOOTSTRAP=100", "EVAL_SCENES=procedural_maze:test"]
-    ids = ["empty-dense-td3-actor_lr=0.001", "empty-dense-td3-actor_lr=0.003"]
-    first = sweep.main(args)
+def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, capsys):
+    # tests/conftest.py's SMALL_SWEEP (one program, also tested on held-out mazes), run once for this file and test_ray_sweep
+    args, folder, first, _ = small_sweep
+    ids = SMALL_SWEEP_CELLS
     assert (first["trained"], first["skipped"], first["left"]) == (ids, [], [])
-    folder = tmp_path / "ci"
     for name in FILES:
         assert (folder / name).stat().st_size > 0, name
 
@@ -111,7 +109,7 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(tmp_path, caps
         sweep.main([*args, "STEPS=1600"])
     assert exit_info.value.code == 2 and "was trained with other settings (total_env_steps)" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exit_info:
-        sweep.main([*args[:-1], "EVAL_SCENES=dynamic_obstacles"])
+        sweep.main([a for a in args if not a.startswith("EVAL_SCENES=")] + ["EVAL_SCENES=dynamic_obstacles"])
     assert exit_info.value.code == 2 and "was trained with other settings (EVAL_SCENES)" in capsys.readouterr().err
 
 

@@ -11,8 +11,7 @@ from irm_nav import logger, train
 from irm_nav.checkpoint import Checkpointer
 from irm_nav.config import ConfigError
 from irm_nav.evaluation import run_episodes, summarize
-
-TINY = dict(env="empty", total_env_steps=1_600, env_overrides=("max_steps=60",))
+from tests.conftest import TINY, tiny_run_config
 
 
 @pytest.mark.parametrize(
@@ -126,11 +125,6 @@ def test_short_training_beats_a_random_policy(algo, random_policy_success):
     assert trained["success_rate"] > random_policy_success + 0.15, (trained, random_policy_success)
 
 
-def run_config(**overrides):
-    # updates start in the second call (learning_starts is one step past the first call)
-    return train.make_config("test", **TINY, checkpoint_every_s=0.0, eval_every_calls=0, learning_starts=801, **overrides)
-
-
 def read_final(run_dir, config):
     trainer = train.make_train(config)
     template = jax.eval_shape(trainer.init, jax.random.PRNGKey(config.seed))
@@ -140,9 +134,8 @@ def read_final(run_dir, config):
     return step, state
 
 
-def test_resume_after_a_kill_continues_from_the_checkpoint(tmp_path, monkeypatch):
-    config = run_config()
-    full = train.run(config, out=tmp_path / "full", progress=False)
+def test_resume_after_a_kill_continues_from_the_checkpoint(tiny_run, tmp_path, monkeypatch):
+    full_dir, config = tiny_run  # the same run, not killed
 
     calls = {"n": 0}
     original = logger.Logger.write
@@ -163,8 +156,9 @@ def test_resume_after_a_kill_continues_from_the_checkpoint(tmp_path, monkeypatch
         train.run(config, out=tmp_path / "killed", progress=False)
     resumed = train.run(config, out=tmp_path / "killed", resume=True, progress=False)
 
+    full = json.loads((full_dir / "summary.json").read_text())
     assert resumed["env_steps"] == full["env_steps"] == config.total_env_steps
-    step_a, state_a = read_final(tmp_path / "full" / train.run_name(config), config)
+    step_a, state_a = read_final(full_dir, config)
     step_b, state_b = read_final(run_dir, config)
     assert step_a == step_b
     for a, b in zip(jax.tree.leaves(final_params(state_a)), jax.tree.leaves(final_params(state_b))):
@@ -176,7 +170,7 @@ def test_resume_after_a_kill_continues_from_the_checkpoint(tmp_path, monkeypatch
 
 def test_divergence_names_the_module_and_keeps_the_last_good_checkpoint(tmp_path):
     # updates start in the second call; an absurd critic step size then blows the critic up
-    config = run_config(critic_lr=1e38)
+    config = tiny_run_config(critic_lr=1e38)
     with pytest.raises(train.TrainingDiverged, match="critic") as error:
         train.run(config, out=tmp_path, progress=False)
     assert "call 2" in str(error.value)
