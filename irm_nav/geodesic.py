@@ -23,6 +23,7 @@ free space of the robot's centre:
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 from jax import numpy as jp
 from scipy.sparse import coo_matrix
@@ -50,6 +51,9 @@ class FreeSpaceGrid:
         self.env = env
         self.resolution = resolution
         self.clearance = float(robot.FOOTPRINT_HALF[1]) if clearance is None else clearance
+        # jitted, it compiles once per shape of points; op by op, each of its dozen ops would
+        # (the segment checks come in many shapes: most of a CPU sweep's test time)
+        self._clearance = jax.jit(env.static_clearance)
         self.lo = np.asarray(env.arena_lo, np.float64)
         self.shape = tuple(int(n) for n in np.ceil((np.asarray(env.arena_hi) - self.lo) / resolution))
         self._centres = self.lo + (np.stack(np.meshgrid(*(np.arange(n) for n in self.shape), indexing="ij"), -1) + 0.5) * resolution
@@ -86,7 +90,7 @@ class FreeSpaceGrid:
         return np.where(self._segment_free(starts, goals, layout), straight, np.maximum(lengths, straight))
 
     def _keeps_clearance(self, points: np.ndarray, layout: int) -> np.ndarray:
-        clearance = np.asarray(self.env.static_clearance(jp.asarray(points, jp.float32), layout))
+        clearance = np.asarray(self._clearance(jp.asarray(points, jp.float32), layout))
         return clearance >= self.clearance
 
     def _cell(self, points: np.ndarray, free: np.ndarray) -> np.ndarray:
