@@ -25,8 +25,10 @@ $(VENV)/.installed-distributed: $(VENV)/.installed
 	$(PY) -m pip install -q -e '.[test,distributed]'
 	touch $@
 
+# two workers (pytest-xdist): XLA compiles a program on one core, so one pytest process
+# leaves the second core of CI's machine idle; tests/conftest.py groups what shares a fixture
 test: install $(VENV)/.installed-distributed
-	JAX_PLATFORMS=cpu $(PY) -m pytest -q tests
+	JAX_PLATFORMS=cpu $(PY) -m pytest -q -n 2 --dist loadgroup tests
 
 train: install
 	$(PY) -m irm_nav.train $(TRAIN_ARGS)

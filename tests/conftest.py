@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import tempfile
 from pathlib import Path
 from typing import NamedTuple
@@ -18,9 +19,29 @@ from mujoco import mjx
 from experiments import sweep
 from irm_nav import envs, train
 
-# Identical programs built by different tests (each training run rebuilds its step) compile once.
-jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp(prefix="irm_nav_jax_cache_"))
+# Identical programs built by different tests (each training run rebuilds its step) compile
+# once. One cache for the whole run: the pytest-xdist workers of `make test`, the 4-device
+# subprocess of tests/test_distributed.py and the Ray workers inherit the variable.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="irm_nav_jax_cache_")
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+# `make test` runs the suite in two pytest-xdist workers (XLA compiles on one core; CI has
+# two) with --dist loadgroup, each group in one worker: a module's tests, so that its module
+# fixtures are built once; every test of a shared run below, whatever its module; and each
+# test function of tests/test_train.py on its own (they share no fixture), which evens out
+# the workers.
+SHARED_RUNS = ("small_sweep", "tiny_run")
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
+def pytest_collection_modifyitems(items):
+    for item in items:
+        shared = [name for name in SHARED_RUNS if name in item.fixturenames]
+        module = item.module.__name__
+        group = shared[0] if shared else f"{module}::{item.originalname}" if module == "tests.test_train" else module
+        item.add_marker(pytest.mark.xdist_group(group))
 
 
 class Compiled(NamedTuple):

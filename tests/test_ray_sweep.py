@@ -44,7 +44,9 @@ def cluster(tmp_path_factory):
         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": str(jax.config.jax_persistent_cache_min_compile_time_secs),
         ray_sweep.DIE_ONCE: str(died),
     }
-    ray.init(num_cpus=2, include_dashboard=False, runtime_env={"env_vars": env_vars})
+    # workers at the driver's priority: niced, as Ray starts them by default, they would wait
+    # for whatever else runs, such as the other pytest-xdist worker of `make test`
+    ray.init(num_cpus=2, include_dashboard=False, runtime_env={"env_vars": env_vars}, _system_config={"worker_niceness": 0})
     yield died
     ray.shutdown()
 
