@@ -140,8 +140,8 @@ def _broadcast(intersect, size: np.ndarray, pos: jp.ndarray, mat: jp.ndarray, or
 
 
 # Each takes the geom's size, the ray origin and the ray directions in the geom's frame as
-# (x, y, z) component tuples, of shapes (K, 1), (K, 1) and (K, B), and returns (K, B)
-# distances, inf for a miss.
+# (x, y, z) component tuples and returns the distances, inf for a miss: shapes (K, 1), (K, 1)
+# and (K, B) -> (K, B) when broadcast over K geoms, scalars and (B,) -> (B,) for one geom.
 
 
 def _dot(a, b):

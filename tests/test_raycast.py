@@ -13,7 +13,7 @@ from tests.conftest import to_mujoco
 GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)
 
 # Every supported type at a random-looking orientation, static and moving (a mocap body and a
-# hinged body; the batched caster has one code path for each), plus geoms the lidar must NOT see: group 3, alpha 0, on the excluded body.
+# hinged body), plus geoms the lidar must NOT see: group 3, alpha 0, on the excluded body.
 ZOO = """
 <mujoco>
   <default><geom contype="0" conaffinity="0"/></default>
