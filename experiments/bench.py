@@ -8,7 +8,7 @@ not a test).
 
 Sections (defaults depend on the backend: GPU sizes on a GPU, small ones on a CPU):
   physics    physics only (MJX substeps, no lidar or reward), each of DYNAMICS, at BATCH
-  lidar      lidar only, batched vs vmapped mjx.ray, at BATCH
+  lidar      lidar only, each lidar_impl (batched, broadcast, vmapped mjx.ray), at BATCH
   env        the full env step, planar and wheeled, each lidar, bare and under AutoReset
   train      one training call of each algorithm (the gpu/cpu preset): env-steps/s,
              updates/s, the share of time spent collecting, GPU utilisation (nvidia-smi)
@@ -46,7 +46,7 @@ import mujoco
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import envs, records, robot, train
+from irm_nav import envs, records, robot, sensors, train
 from irm_nav.config import ConfigError, coerce, parse_key_values, replace_checked
 from irm_nav.envs.wrappers import AutoReset
 
@@ -293,11 +293,11 @@ def cases(sections, name: str, sizes, dynamics, steps: int, repeats: int, algos,
         for mode in dynamics:
             yield case("physics", "physics", dynamics=mode)
     if "lidar" in sections:
-        for impl in ("batched", "mjx"):
+        for impl in sensors.LIDAR_IMPLS:
             yield case("lidar", "lidar", lidar_impl=impl)
     if "env" in sections:
         for mode in dynamics:
-            for impl in ("batched", "mjx"):
+            for impl in sensors.LIDAR_IMPLS:
                 for what in ("step", "step+autoreset"):
                     yield case("env", what, dynamics=mode, lidar_impl=impl)
     if "train" in sections:
@@ -305,17 +305,17 @@ def cases(sections, name: str, sizes, dynamics, steps: int, repeats: int, algos,
             yield "train", f"train {algo}", lambda algo=algo: train_case(algo, preset, repeats)
     if "batch" in sections:
         for n in batches:
-            for impl in ("batched", "mjx"):
+            for impl in sensors.LIDAR_IMPLS:
                 yield case("batch", "lidar", n, lidar_impl=impl)
             yield case("batch", "step+autoreset", n)
     if "beams" in sections:
         for b in beams:
-            for impl in ("batched", "mjx"):
+            for impl in sensors.LIDAR_IMPLS:
                 yield case("beams", "lidar", lidar_impl=impl, lidar_beams=b)
     if "obstacles" in sections:
         for k in obstacles:
             scene = cluttered_scene(k, scratch)
-            for impl in ("batched", "mjx"):
+            for impl in sensors.LIDAR_IMPLS:
                 yield case("obstacles", "lidar", scene=scene, lidar_impl=impl)
             yield case("obstacles", "step+autoreset", scene=scene)
     if "mujoco" in sections:

@@ -13,7 +13,7 @@ piece() {
 }
 for p in $pieces; do
   case $p in
-    planar) piece 200 SECTIONS=physics,lidar,env DYNAMICS=planar ;;
+    planar) piece 300 SECTIONS=physics,lidar,env DYNAMICS=planar ;;
     wheeled) piece 200 SECTIONS=physics,env DYNAMICS=wheeled STEPS=10 ;;
     batch) piece 200 SECTIONS=batch BATCHES=1024,4096 ;;  # 16384: the planar piece
     beams) piece 120 SECTIONS=beams ;;

@@ -3,8 +3,9 @@
 Vmapped `mjx.ray` maps each beam into the frame of every geom of the model (robot parts and
 floor included) and tests them one by one. Here the geoms a lidar can hit are chosen once,
 when the scene is built. Up to UNROLL_MAX geoms of a type are cast one by one, the poses of
-static ones (walls) being constants of the program; more are cast together by broadcasting
-over (geom, beam). The nearest hit per beam is kept.
+static ones (walls) being constants of the program; more (or all, with unroll_max=0: the
+"broadcast" lidar) are cast together by broadcasting over (geom, beam). The nearest hit per
+beam is kept.
 
 Semantics follow MuJoCo's `mj_ray` (which `mjx.ray` also follows): a geom is visible if its
 group is in `geomgroup`, it is not on an excluded body, and its (material) alpha is not 0;
@@ -102,15 +103,17 @@ def make_scene(model: mujoco.MjModel, geomgroup: Sequence[int], bodyexclude: Seq
 UNROLL_MAX = 32
 
 
-def cast(scene: RayScene, geom_xpos: jp.ndarray, geom_xmat: jp.ndarray, origin: jp.ndarray, directions: jp.ndarray) -> jp.ndarray:
+def cast(
+    scene: RayScene, geom_xpos: jp.ndarray, geom_xmat: jp.ndarray, origin: jp.ndarray, directions: jp.ndarray, unroll_max: int = UNROLL_MAX
+) -> jp.ndarray:
     """Distance (B,) along each unit world-frame ray (B, 3) from `origin` (3,) to the nearest
     visible geom; inf where a ray hits nothing. `geom_xpos` / `geom_xmat` are mjx.Data's,
-    read only for geoms that move."""
+    read only for geoms that move. Types with more than `unroll_max` geoms are broadcast."""
     nearest = jp.full(directions.shape[:-1], jp.inf, directions.dtype)
     d = tuple(directions[:, j] for j in range(3))
     for s in scene.sets:
         intersect, moving = _INTERSECT[s.kind], s.ids[len(s.static_pos) :]
-        if len(s.ids) <= UNROLL_MAX:
+        if len(s.ids) <= unroll_max:
             poses = [*zip(s.static_pos, s.static_mat), *((geom_xpos[g], geom_xmat[g].reshape(3, 3)) for g in moving)]
             for (pos, mat), size in zip(poses, s.size):
                 rel = origin - pos

@@ -27,7 +27,7 @@ class LidarSpec(NamedTuple):
     """Static lidar layout (numpy), fixed when the environment is built."""
 
     directions: np.ndarray  # (B, 3) unit beam directions in the lidar site frame
-    bins: np.ndarray  # (n_bins, B) bool: beam b belongs to sector j
+    sectors: np.ndarray  # (n_bins + 1,) int: sector j holds beams sectors[j] <= b < sectors[j + 1]
     max_range: float
     noise_std: float
     dropout: float  # probability that a beam reads max_range whatever it hits
@@ -42,12 +42,12 @@ def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_st
     angles = beam_angles(n_beams, fov)
     directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
     sector = np.minimum(((angles + 0.5 * fov) / (fov / n_bins)).astype(int), n_bins - 1)
-    bins = sector[None, :] == np.arange(n_bins)[:, None]
-    return LidarSpec(directions.astype(np.float32), bins, float(max_range), float(noise_std), float(dropout))
+    sectors = np.searchsorted(sector, np.arange(n_bins + 1))  # sector is non-decreasing in the beam index
+    return LidarSpec(directions.astype(np.float32), sectors, float(max_range), float(noise_std), float(dropout))
 
 
 Caster = Callable[[mjx.Data, jp.ndarray, jp.ndarray], jp.ndarray]
-LidarImpl = Literal["batched", "mjx"]
+LidarImpl = Literal["batched", "broadcast", "mjx"]
 LIDAR_IMPLS = get_args(LidarImpl)
 
 
@@ -55,9 +55,10 @@ def make_caster(impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[in
     """A caster of unit world-frame rays (B, 3) from one origin (3,): distance to the nearest
     obstacle in LIDAR_GEOMGROUP, not on an excluded body; inf where a ray hits nothing.
     `mjx_model` (the mjx path's model) is put on the device from `model` if not given."""
-    if impl == "batched":
+    if impl in ("batched", "broadcast"):
         scene = raycast.make_scene(model, LIDAR_GEOMGROUP, bodyexclude)
-        return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions)
+        unroll_max = raycast.UNROLL_MAX if impl == "batched" else 0
+        return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions, unroll_max)
     if impl == "mjx":
         mjx_model = mjx.put_model(model) if mjx_model is None else mjx_model
 
@@ -92,5 +93,10 @@ def scan(spec: LidarSpec, cast: Caster, data: mjx.Data, site_id: int, rng: jax.A
 
 
 def pool(spec: LidarSpec, ranges: jp.ndarray) -> jp.ndarray:
-    """Min-pools beams into sectors (n_bins,); a sector with no beam reads max_range."""
-    return jp.min(jp.where(jp.asarray(spec.bins), ranges[..., None, :], spec.max_range), axis=-1)
+    """Min-pools beams into sectors (n_bins,); a sector with no beam reads max_range.
+
+    Each sector is a static slice, so every beam is read once: with a (n_bins, B) mask, XLA
+    fused the whole ray cast into the masked min and repeated it for every sector."""
+    empty = jp.full(ranges.shape[:-1], spec.max_range, ranges.dtype)
+    bounds = zip(spec.sectors[:-1].tolist(), spec.sectors[1:].tolist())
+    return jp.stack([jp.min(ranges[..., a:b], axis=-1) if b > a else empty for a, b in bounds], axis=-1)

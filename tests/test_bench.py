@@ -13,12 +13,12 @@ def test_tiny_bench_writes_rows_and_adds_to_them(tmp_path):
     bench.main(args)
     rows = json.loads((tmp_path / "bench.json").read_text())["rows"]
     assert [(r["what"], r["lidar"]) for r in rows] == [
-        ("lidar", "batched"), ("lidar", "mjx"), ("mujoco cpu loop", "mj_ray"), ("mujoco cpu loop", "mj_multiRay")
+        ("lidar", "batched"), ("lidar", "broadcast"), ("lidar", "mjx"), ("mujoco cpu loop", "mj_ray"), ("mujoco cpu loop", "mj_multiRay")
     ]
     assert all(r["env_steps_per_s"] > 0 for r in rows) and rows[0]["batch"] == 8 and rows[0]["compile_s"] >= 0
     assert "| lidar | static_maze | planar | batched | 180 | 16 | 8 |" in (tmp_path / "bench.md").read_text()
     bench.main(["SECTIONS=lidar", "BATCH=8", "STEPS=2", "REPEATS=1", f"OUT={tmp_path}"])  # same device: rows add up
-    assert len(json.loads((tmp_path / "bench.json").read_text())["rows"]) == 6
+    assert len(json.loads((tmp_path / "bench.json").read_text())["rows"]) == 8
 
 
 @pytest.mark.parametrize(

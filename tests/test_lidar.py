@@ -82,7 +82,7 @@ def test_noise_is_gaussian_on_hits_and_clipped(get_env):
 
 def test_min_pooling():
     spec = sensors.make_lidar(180, np.pi, 20, 10.0, 0.0)
-    assert spec.bins.sum(axis=1).tolist() == [9] * 20  # equal sectors
+    assert np.diff(spec.sectors).tolist() == [9] * 20  # equal sectors
     ranges = np.random.default_rng(0).uniform(0.2, 9.0, 180).astype(np.float32)
     pooled = np.asarray(sensors.pool(spec, jp.asarray(ranges)))
     np.testing.assert_array_equal(pooled, ranges.reshape(20, 9).min(axis=1))

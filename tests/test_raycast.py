@@ -62,12 +62,11 @@ def random_rays(rng, n: int, spread: float = 3.0):
     return origins.astype(np.float32), (directions / np.linalg.norm(directions, axis=-1, keepdims=True)).astype(np.float32)
 
 
-@pytest.mark.parametrize("geoms", ["one by one", "broadcast"])
-def test_zoo_matches_mjx_ray_and_mj_ray(zoo, geoms, monkeypatch):
+# batched casts the zoo's geoms one by one; broadcast is the path of scenes with more than
+# UNROLL_MAX geoms of a type
+@pytest.mark.parametrize("impl", ["batched", "broadcast"])
+def test_zoo_matches_mjx_ray_and_mj_ray(zoo, impl):
     model, mjx_model, exclude, casters = zoo
-    if geoms == "broadcast":  # the path of scenes with more than UNROLL_MAX geoms of a type
-        monkeypatch.setattr(raycast, "UNROLL_MAX", 0)
-        casters = {**casters, "batched": jax.jit(sensors.make_caster("batched", model, [exclude]))}
     rng = np.random.default_rng(0)
     origins, directions = random_rays(rng, 40)
     hits = 0
@@ -77,7 +76,7 @@ def test_zoo_matches_mjx_ray_and_mj_ray(zoo, geoms, monkeypatch):
         d.mocap_pos[0] = [-3.0 + 0.7 * pose, 2.0, 0.5 - 0.2 * pose]
         mujoco.mj_forward(model, d)
         data = mjx.forward(mjx_model, mjx.put_data(model, d))
-        batched = np.asarray(jax.vmap(casters["batched"], in_axes=(None, 0, 0))(data, origins, directions))
+        batched = np.asarray(jax.vmap(casters[impl], in_axes=(None, 0, 0))(data, origins, directions))
         reference = np.asarray(jax.vmap(casters["mjx"], in_axes=(None, 0, 0))(data, origins, directions))
         oracle = np.array([[mj_ray(model, d, o, v, exclude) for v in vs] for o, vs in zip(origins, directions)])
         assert np.array_equal(np.isinf(batched), np.isinf(reference)) and np.array_equal(np.isinf(batched), np.isinf(oracle))
@@ -118,8 +117,9 @@ def cast_all(maze, origin, directions):
     origin, directions = np.asarray(origin, np.float32), np.asarray(directions, np.float32)
     got = {impl: np.asarray(cast(data, origin, directions)) for impl, cast in casters.items()}
     oracle = np.array([mj_ray(model, d, origin, v) for v in directions])
-    np.testing.assert_allclose(got["batched"], got["mjx"], atol=1e-4)
-    np.testing.assert_allclose(got["batched"], oracle, atol=1e-3)
+    for impl in ("batched", "broadcast"):
+        np.testing.assert_allclose(got[impl], got["mjx"], atol=1e-4)
+        np.testing.assert_allclose(got[impl], oracle, atol=1e-3)
     return got["batched"]
 
 

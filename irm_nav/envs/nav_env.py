@@ -74,7 +74,10 @@ class NavConfig:
     lidar_fov_deg: float = 180.0
     lidar_max_range: float = 10.0  # m; beams that hit nothing read this
     lidar_noise_std: float = 0.0  # m, Gaussian noise on each beam that hits
-    lidar_impl: sensors.LidarImpl = "batched"  # ray caster: batched (irm_nav.raycast) or mjx (vmapped mjx.ray, the reference)
+    # ray caster: batched (irm_nav.raycast, walls cast one by one), broadcast (irm_nav.raycast,
+    # every geom broadcast: the older form, kept to compare the two on each card) or mjx
+    # (vmapped mjx.ray, the reference)
+    lidar_impl: sensors.LidarImpl = "batched"
     n_bins: int = 20  # lidar sectors in the observation (min-pooled)
     normalize_obs: bool = False  # scale the observation to about [-1, 1] for networks
     max_steps: int = 300  # control steps before a timeout (a truncation, not a terminal)
