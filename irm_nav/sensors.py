@@ -27,7 +27,7 @@ class LidarSpec(NamedTuple):
     """Static lidar layout (numpy), fixed when the environment is built."""
 
     directions: np.ndarray  # (B, 3) unit beam directions in the lidar site frame
-    sectors: np.ndarray  # (n_bins + 1,) int: sector j holds beams sectors[j] <= b < sectors[j + 1]
+    sector_beams: np.ndarray  # (n_bins, W) int: the beams of sector j, padded with B (a beam reading max_range)
     max_range: float
     noise_std: float
     dropout: float  # probability that a beam reads max_range whatever it hits
@@ -42,8 +42,10 @@ def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_st
     angles = beam_angles(n_beams, fov)
     directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
     sector = np.minimum(((angles + 0.5 * fov) / (fov / n_bins)).astype(int), n_bins - 1)
-    sectors = np.searchsorted(sector, np.arange(n_bins + 1))  # sector is non-decreasing in the beam index
-    return LidarSpec(directions.astype(np.float32), sectors, float(max_range), float(noise_std), float(dropout))
+    lo, hi = (np.searchsorted(sector, np.arange(n_bins) + k) for k in (0, 1))  # sector is non-decreasing in the beam
+    beams = lo[:, None] + np.arange(max(int((hi - lo).max()), 1))
+    sector_beams = np.where(beams < hi[:, None], beams, n_beams)
+    return LidarSpec(directions.astype(np.float32), sector_beams, float(max_range), float(noise_std), float(dropout))
 
 
 Caster = Callable[[mjx.Data, jp.ndarray, jp.ndarray], jp.ndarray]
@@ -95,8 +97,8 @@ def scan(spec: LidarSpec, cast: Caster, data: mjx.Data, site_id: int, rng: jax.A
 def pool(spec: LidarSpec, ranges: jp.ndarray) -> jp.ndarray:
     """Min-pools beams into sectors (n_bins,); a sector with no beam reads max_range.
 
-    Each sector is a static slice, so every beam is read once: with a (n_bins, B) mask, XLA
-    fused the whole ray cast into the masked min and repeated it for every sector."""
-    empty = jp.full(ranges.shape[:-1], spec.max_range, ranges.dtype)
-    bounds = zip(spec.sectors[:-1].tolist(), spec.sectors[1:].tolist())
-    return jp.stack([jp.min(ranges[..., a:b], axis=-1) if b > a else empty for a, b in bounds], axis=-1)
+    A gather of each sector's beams reads every beam once. A (n_bins, B) mask let XLA fuse
+    the whole ray cast into the masked min and repeat it for every sector; 20 slices read
+    each beam once but ran 4x slower than this on the CPU."""
+    padding = jp.full((*ranges.shape[:-1], 1), spec.max_range, ranges.dtype)
+    return jp.min(jp.concatenate([ranges, padding], axis=-1)[..., spec.sector_beams], axis=-1)

@@ -82,7 +82,7 @@ def test_noise_is_gaussian_on_hits_and_clipped(get_env):
 
 def test_min_pooling():
     spec = sensors.make_lidar(180, np.pi, 20, 10.0, 0.0)
-    assert np.diff(spec.sectors).tolist() == [9] * 20  # equal sectors
+    assert (spec.sector_beams < 180).sum(axis=1).tolist() == [9] * 20  # equal sectors
     ranges = np.random.default_rng(0).uniform(0.2, 9.0, 180).astype(np.float32)
     pooled = np.asarray(sensors.pool(spec, jp.asarray(ranges)))
     np.testing.assert_array_equal(pooled, ranges.reshape(20, 9).min(axis=1))
@@ -90,6 +90,13 @@ def test_min_pooling():
     sparse = sensors.make_lidar(5, np.pi, 20, 10.0, 0.0)
     pooled = np.asarray(sensors.pool(sparse, jp.full(5, 3.0)))
     assert (pooled == 3.0).sum() == 5 and (pooled == 10.0).sum() == 15
+    # unequal sectors (50 beams into 20: 2 or 3 each), batched: against each beam's own sector
+    uneven = sensors.make_lidar(50, np.pi, 20, 10.0, 0.0)
+    sector = np.floor((sensors.beam_angles(50, np.pi) + np.pi / 2) / (np.pi / 20)).astype(int)
+    ranges = np.random.default_rng(1).uniform(0.2, 9.0, (3, 50)).astype(np.float32)
+    expected = np.stack([ranges[:, sector == j].min(axis=1) for j in range(20)], axis=1)
+    np.testing.assert_array_equal(np.asarray(sensors.pool(uneven, jp.asarray(ranges))), expected)
+    assert sorted(set(np.bincount(sector).tolist())) == [2, 3]
 
 
 def test_beam_layout_is_symmetric_and_front_facing():
