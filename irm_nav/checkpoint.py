@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 CONFIG_FILE = "config.json"
@@ -41,10 +42,21 @@ class Checkpointer:
         abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None)), _nonempty_leaves(template))
         saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         leaves, treedef = jax.tree.flatten(template)
-        return jax.tree.unflatten(treedef, [saved.get(str(i), leaf) for i, leaf in enumerate(leaves)])
+        return jax.tree.unflatten(treedef, [_placed_like(leaf, saved.get(str(i), leaf)) for i, leaf in enumerate(leaves)])
 
     def close(self) -> None:
         self.manager.close()
+
+
+def _placed_like(template, restored):
+    """Orbax returns arrays committed to a device and without weak types; where the
+    template's leaf is uncommitted, the leaf comes back as the template has it (placement
+    and weak type), so that programs jitted for the template, and the persistent
+    compilation cache, are reused instead of compiled again."""
+    if not isinstance(template, jax.Array) or template.committed:
+        return restored
+    restored = np.asarray(restored)  # off the device, to come back uncommitted
+    return jax.lax.full_like(template, restored) if template.ndim == 0 else jax.numpy.asarray(restored)  # full_like keeps a weak type
 
 
 def _nonempty_leaves(state) -> dict:
