@@ -151,16 +151,23 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+# Added to a slab's far face offset (subtracted from the near one): it turns an offset of
+# exactly 0, a ray origin on the face, into one of the right sign, and leaves any other
+# float32 offset as it is.
+_FACE_NUDGE = 1e-30
+
+
 def _box(size, pnt, vec):
-    # slabs: an axis the ray runs parallel to either holds the whole ray or none of it
+    # slabs. An axis the ray runs parallel to (1 / v = +-inf) either holds the whole ray or
+    # none of it: the offsets to its faces are then both of one sign (outside: an empty
+    # interval) or of opposite signs, never 0 (inside, faces included: (-inf, inf)), so no
+    # 0 * inf arises and no per-beam test for parallel rays is needed.
     near, far = -jp.inf, jp.inf
     for h, p, v in zip(size, pnt, vec):
-        parallel = v == 0.0
-        inv = 1.0 / jp.where(parallel, 1.0, v)
-        t1, t2 = (-h - p) * inv, (h - p) * inv
-        within = jp.abs(p) <= h
-        near = jp.maximum(near, jp.where(parallel, jp.where(within, -jp.inf, jp.inf), jp.minimum(t1, t2)))
-        far = jp.minimum(far, jp.where(parallel, jp.where(within, jp.inf, -jp.inf), jp.maximum(t1, t2)))
+        inv = 1.0 / v
+        t1, t2 = (-h - p - _FACE_NUDGE) * inv, (h - p + _FACE_NUDGE) * inv
+        near = jp.maximum(near, jp.minimum(t1, t2))
+        far = jp.minimum(far, jp.maximum(t1, t2))
     t = jp.where(near >= 0.0, near, far)
     return jp.where((near <= far) & (t >= 0.0), t, jp.inf)
 

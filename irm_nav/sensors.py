@@ -8,6 +8,8 @@ the reference and as the oracle of the tests).
 
 from __future__ import annotations
 
+import functools
+import operator
 from typing import Callable, Literal, NamedTuple, Sequence, get_args
 
 import jax
@@ -76,7 +78,12 @@ def make_caster(impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[in
 def rays(spec: LidarSpec, data: mjx.Data, site_id: int) -> tuple[jp.ndarray, jp.ndarray]:
     """World position (3,) of the lidar site and its beam directions (B, 3)."""
     rotation = data.site_xmat[site_id].reshape(3, 3)
-    return data.site_xpos[site_id], jp.asarray(spec.directions) @ rotation.T
+    # world_i = sum_j R[i, j] d_j, written out (the layout's zero columns left out): as a
+    # matrix product it became a GEMM on the GPU whose output went through memory, outside
+    # the fused cast, and the lidar alone ran 1.7x slower (H200, 16,384 envs)
+    columns = [(j, jp.asarray(spec.directions[:, j])) for j in range(3) if spec.directions[:, j].any()]
+    world = [functools.reduce(operator.add, (rotation[i, j] * d for j, d in columns)) for i in range(3)]
+    return data.site_xpos[site_id], jp.stack(world, axis=-1)
 
 
 def scan(spec: LidarSpec, cast: Caster, data: mjx.Data, site_id: int, rng: jax.Array) -> jp.ndarray:
