@@ -104,13 +104,24 @@ UNROLL_MAX = 32
 
 
 def cast(
-    scene: RayScene, geom_xpos: jp.ndarray, geom_xmat: jp.ndarray, origin: jp.ndarray, directions: jp.ndarray, unroll_max: int = UNROLL_MAX
+    scene: RayScene,
+    geom_xpos: jp.ndarray,
+    geom_xmat: jp.ndarray,
+    origin: jp.ndarray,
+    directions: jp.ndarray,
+    unroll_max: int = UNROLL_MAX,
+    level: bool = False,
 ) -> jp.ndarray:
     """Distance (B,) along each unit world-frame ray (B, 3) from `origin` (3,) to the nearest
     visible geom; inf where a ray hits nothing. `geom_xpos` / `geom_xmat` are mjx.Data's,
-    read only for geoms that move. Types with more than `unroll_max` geoms are broadcast."""
+    read only for geoms that move. Types with more than `unroll_max` geoms are broadcast.
+
+    `level=True` promises horizontal rays (a planar robot's lidar: its z direction is exactly
+    0) and ignores directions[:, 2]: the 0 is then known when the program is traced, and the
+    z slab of an upright static box becomes one test of the origin's height per box, not one
+    per beam."""
     nearest = jp.full(directions.shape[:-1], jp.inf, directions.dtype)
-    d = tuple(directions[:, j] for j in range(3))
+    d = (directions[:, 0], directions[:, 1], 0.0 if level else directions[:, 2])
     for s in scene.sets:
         intersect, moving = _INTERSECT[s.kind], s.ids[len(s.static_pos) :]
         if len(s.ids) <= unroll_max:
@@ -120,25 +131,35 @@ def cast(
                 pnt = _into_frame(mat, tuple(rel[j] for j in range(3)))
                 nearest = jp.minimum(nearest, intersect(tuple(float(h) for h in size), pnt, _into_frame(mat, d)))
         else:
-            pos = jp.concatenate([jp.asarray(s.static_pos), geom_xpos[moving]])
-            mat = jp.concatenate([jp.asarray(s.static_mat), geom_xmat[moving].reshape(-1, 3, 3)])
+            # numpy while every geom is static, so that zero columns of the rotations (and the
+            # z slab of level rays) drop out, as when unrolled
+            pos, mat = s.static_pos, s.static_mat
+            if len(moving):
+                pos = jp.concatenate([pos, geom_xpos[moving]])
+                mat = jp.concatenate([mat, geom_xmat[moving].reshape(-1, 3, 3)])
             nearest = jp.minimum(nearest, _broadcast(intersect, s.size, pos, mat, origin, d))
     return nearest
 
 
+def _known_zero(x) -> bool:
+    """Whether x is a constant (not traced) equal to 0 everywhere."""
+    return isinstance(x, (int, float, np.number, np.ndarray)) and not np.any(x)
+
+
 def _into_frame(mat, x: tuple) -> tuple:
-    """x_i = sum_j mat[j, i] x_j; the zero entries of a constant (numpy) rotation are left out."""
-    constant = isinstance(mat, np.ndarray)
-    return tuple(sum(mat[j, i] * x[j] for j in range(3) if not constant or mat[j, i] != 0.0) for i in range(3))
+    """x_i = sum_j mat[j, i] x_j; products with a known 0 (in x, or in a constant rotation)
+    are left out, and a component with none left is the constant 0."""
+    return tuple(sum(mat[j, i] * x[j] for j in range(3) if not _known_zero(mat[j, i]) and not _known_zero(x[j])) for i in range(3))
 
 
-def _broadcast(intersect, size: np.ndarray, pos: jp.ndarray, mat: jp.ndarray, origin: jp.ndarray, d: tuple) -> jp.ndarray:
+def _broadcast(intersect, size: np.ndarray, pos, mat, origin: jp.ndarray, d: tuple) -> jp.ndarray:
     """Nearest hit (B,) over K geoms of one type with poses pos (K, 3), mat (K, 3, 3)."""
-    offset = jp.einsum("kji,kj->ki", mat, origin - pos)  # (K, 3): K small products
+    offset = jp.einsum("kji,kj->ki", jp.asarray(mat), origin - pos)  # (K, 3): K small products
     pnt = tuple(offset[:, i, None] for i in range(3))  # (K, 1) each
     # x_i = sum_j mat[j, i] d_j written out, so that XLA fuses the whole (K, B) computation
     # into the final min and never stores a (K, B, 3) array
-    vec = tuple(sum(mat[:, j, i, None] * d[j][None] for j in range(3)) for i in range(3))  # (K, B) each
+    xp = np if isinstance(mat, np.ndarray) else jp
+    vec = _into_frame(xp.moveaxis(mat, 0, -1)[..., None], tuple(x if _known_zero(x) else x[None] for x in d))  # (K, B) each
     return jp.min(intersect(tuple(jp.asarray(size[:, i, None]) for i in range(3)), pnt, vec), axis=0)
 
 
@@ -161,15 +182,19 @@ def _box(size, pnt, vec):
     # slabs. An axis the ray runs parallel to (1 / v = +-inf) either holds the whole ray or
     # none of it: the offsets to its faces are then both of one sign (outside: an empty
     # interval) or of opposite signs, never 0 (inside, faces included: (-inf, inf)), so no
-    # 0 * inf arises and no per-beam test for parallel rays is needed.
-    near, far = -jp.inf, jp.inf
+    # 0 * inf arises and no per-beam test for parallel rays is needed. Where v is known to
+    # be 0 that test is made once, on the origin alone.
+    near, far, inside = -jp.inf, jp.inf, True
     for h, p, v in zip(size, pnt, vec):
+        if _known_zero(v):
+            inside = inside & (p >= -h) & (p <= h)
+            continue
         inv = 1.0 / v
         t1, t2 = (-h - p - _FACE_NUDGE) * inv, (h - p + _FACE_NUDGE) * inv
         near = jp.maximum(near, jp.minimum(t1, t2))
         far = jp.minimum(far, jp.maximum(t1, t2))
     t = jp.where(near >= 0.0, near, far)
-    return jp.where((near <= far) & (t >= 0.0), t, jp.inf)
+    return jp.where(inside & (near <= far) & (t >= 0.0), t, jp.inf)
 
 
 def _unit_sphere(pnt, vec):

@@ -55,14 +55,17 @@ LidarImpl = Literal["batched", "broadcast", "mjx"]
 LIDAR_IMPLS = get_args(LidarImpl)
 
 
-def make_caster(impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[int] = (), mjx_model: mjx.Model | None = None) -> Caster:
+def make_caster(
+    impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[int] = (), mjx_model: mjx.Model | None = None, level: bool = False
+) -> Caster:
     """A caster of unit world-frame rays (B, 3) from one origin (3,): distance to the nearest
     obstacle in LIDAR_GEOMGROUP, not on an excluded body; inf where a ray hits nothing.
-    `mjx_model` (the mjx path's model) is put on the device from `model` if not given."""
+    `mjx_model` (the mjx path's model) is put on the device from `model` if not given.
+    `level`: the rays are horizontal (see raycast.cast; the mjx caster needs no promise)."""
     if impl in ("batched", "broadcast"):
         scene = raycast.make_scene(model, LIDAR_GEOMGROUP, bodyexclude)
         unroll_max = raycast.UNROLL_MAX if impl == "batched" else 0
-        return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions, unroll_max)
+        return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions, unroll_max, level)
     if impl == "mjx":
         mjx_model = mjx.put_model(model) if mjx_model is None else mjx_model
 

@@ -87,6 +87,38 @@ def test_zoo_matches_mjx_ray_and_mj_ray(zoo, impl):
     assert 0.3 * origins.size < hits < 0.95 * 3 * directions.shape[0] * directions.shape[1]  # both hits and misses
 
 
+@pytest.mark.parametrize("impl", ["batched", "broadcast"])
+def test_level_rays_give_the_same_ranges_to_the_bit(zoo, impl):
+    # level=True takes the rays' z as a known 0 (an upright box's z slab becomes a test of the
+    # origin's height); on horizontal rays nothing may change, whatever the geom's type or tilt
+    model, mjx_model, exclude, casters = zoo
+    level = jax.jit(sensors.make_caster(impl, model, [exclude], level=True))
+    rng = np.random.default_rng(1)
+    origins, directions = random_rays(rng, 40)
+    origins[:, 2] = rng.uniform(-1.5, 1.5, len(origins))  # some above and below the upright boxes
+    directions[..., 2] = 0.0
+    directions /= np.linalg.norm(directions, axis=-1, keepdims=True)
+    d = mujoco.MjData(model)
+    d.qpos[0], d.mocap_pos[0] = 0.7, [-2.6, 2.0, 0.4]
+    mujoco.mj_forward(model, d)
+    data = mjx.forward(mjx_model, mjx.put_data(model, d))
+    got = np.asarray(jax.vmap(level, in_axes=(None, 0, 0))(data, origins, directions))
+    assert np.array_equal(got, np.asarray(jax.vmap(casters[impl], in_axes=(None, 0, 0))(data, origins, directions)))
+    oracle = np.array([[mj_ray(model, d, o, v, exclude) for v in vs] for o, vs in zip(origins, directions)])
+    assert np.array_equal(np.isinf(got), np.isinf(oracle)) and 0.1 < np.isfinite(got).mean() < 0.9
+    np.testing.assert_allclose(got[np.isfinite(got)], oracle[np.isfinite(oracle)], atol=1e-3)
+
+
+def test_planar_base_keeps_the_lidar_level(get_env):
+    # what the planar env's level=True caster relies on: beams with a z component of exactly 0
+    c = get_env("static_maze")
+    state = c.reset(jax.random.PRNGKey(3))
+    for k in jax.random.split(jax.random.PRNGKey(4), 20):
+        state = c.step(state, jax.random.uniform(k, (2,), minval=-1.0, maxval=1.0))
+    _, directions = c.env.lidar_origin(state.pipeline_state)
+    assert c.env.config.dynamics == "planar" and np.all(np.asarray(directions)[:, 2] == 0.0)
+
+
 def test_zoo_selects_the_visible_geoms(zoo):
     model, _, _, _ = zoo
     scene = raycast.make_scene(model, sensors.LIDAR_GEOMGROUP, [model.body("self").id])

@@ -183,7 +183,9 @@ class NavEnv(Env):
         self._robot_bodies = np.flatnonzero(m.body_rootid == m.body_rootid[self._base])
         self._traction_geoms = np.array([m.geom(name).id for name in _TRACTION_GEOMS]) if config.friction_range else None
         try:
-            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=self._robot_bodies, mjx_model=self.mjx_model)
+            # the planar base turns about z only, so its lidar's beams stay exactly horizontal
+            level = config.dynamics == "planar"
+            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=self._robot_bodies, mjx_model=self.mjx_model, level=level)
         except ValueError as error:
             raise ConfigError(f"scene {config.scene!r}: {error}") from error
         self._lidar_site = m.site("lidar").id
