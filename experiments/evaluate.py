@@ -1,7 +1,14 @@
-"""Evaluates a trained run with the paper's test protocol and writes eval.json.
+"""Evaluates a trained run, or a reference policy, with the paper's test protocol and writes eval.json.
 
     python -m experiments.evaluate RUN=runs/static_maze-irm_td3-s0 [ALGO=irm_td3] [ENV=static_maze]
-        [SCENE=<the run's env>] [EPISODES=1000] [EVAL_SEED=<the run's>] [STEP=<latest>] [OUT=<RUN>/eval.json]
+        [SCENE=<the run's env>] [EPISODES=1000] [EVAL_SEED=<the run's>] [PAIRS=all|detour]
+        [DETOUR_RATIO=1.3] [STEP=<latest>] [OUT=<RUN>/eval.json]
+    python -m experiments.evaluate POLICY=planner|dwa|random ENV=static_maze [SCENE=...] [EPISODES=1000]
+        [EVAL_SEED=2000003] [PAIRS=all|detour] [DETOUR_RATIO=1.3] [SEED=0] [OUT=results/reference/<scene>-<policy>.json]
+
+POLICY tests a reference policy that needs no training (irm_nav.baselines: the map-based
+planner, the lidar-only DWA, uniform random actions) on ENV's test pairs with the same
+protocol and figures; SEED draws the random policy's actions.
 
 RUN is a folder written by `python -m irm_nav.train` (`make train`): config.json and
 checkpoints/. The protocol is the paper's: EPISODES test episodes (1000), all vmapped, on
@@ -18,19 +25,20 @@ versions and timings.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
 
 import jax
 
-from irm_nav import envs, records, train
+from irm_nav import baselines, envs, evaluation, records, train
 from irm_nav.checkpoint import Checkpointer, load_config
 from irm_nav.config import ConfigError, coerce, parse_key_values, replace_checked
-from irm_nav.evaluation import format_table, shortest_success_paths, summarize
-from irm_nav.geodesic import FreeSpaceGrid
+from irm_nav.evaluation import format_table
 
-OPTIONS = ("RUN", "ALGO", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "STEP", "OUT")
+OPTIONS = ("RUN", "ALGO", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "PAIRS", "DETOUR_RATIO", "STEP", "OUT")
+POLICY_OPTIONS = ("POLICY", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "PAIRS", "DETOUR_RATIO", "SEED", "OUT")
 
 
 def load_run(run_dir: str | Path, step: int | None = None, algo: str | None = None, env: str | None = None, **overrides):
@@ -68,11 +76,11 @@ def load_run(run_dir: str | Path, step: int | None = None, algo: str | None = No
     return trainer, state, step
 
 
-def evaluate(trainer: train.Trainer, state) -> tuple[dict, dict, FreeSpaceGrid]:
-    """(episodes, summary with SPL, the shortest-path grid) of the test protocol."""
-    episodes = jax.device_get(train.make_evaluate(trainer)(state))
-    grid = FreeSpaceGrid(trainer.env)
-    return episodes, summarize(episodes, shortest_success_paths(trainer.env, episodes, grid)), grid
+def evaluate(trainer: train.Trainer, state) -> tuple[dict, dict, evaluation.TestSet]:
+    """(episodes, summary with SPL and the detour pairs' rates, the test set) of the test protocol."""
+    test_set = train.make_test_set(trainer)
+    episodes = jax.device_get(train.make_evaluate(trainer, test_set)(state))
+    return episodes, train.summarize_test(episodes, test_set), test_set
 
 
 def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = None, algo: str | None = None, env: str | None = None,
@@ -84,7 +92,7 @@ def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = N
     if scene is not None:
         trainer = trainer._replace(env=envs.make_from_spec(scene, trainer.config.env_kwargs()))
     t1 = time.perf_counter()
-    episodes, summary, grid = evaluate(trainer, state)
+    episodes, summary, test_set = evaluate(trainer, state)
     t2 = time.perf_counter()
     config = trainer.config
     result = {
@@ -99,9 +107,12 @@ def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = N
             "eval_seed": config.eval_seed,
             "max_steps": trainer.env.config.max_steps,
             "policy": "deterministic",
+            "pairs": config.eval_pairs,
+            "detour_ratio": config.detour_ratio,
         },
         "metrics": summary,
-        "shortest_path": {"grid_resolution_m": grid.resolution, "clearance_m": grid.clearance, "pairs_without_path": summary["episodes"] - summary["spl_episodes"]},
+        "shortest_path": {"grid_resolution_m": test_set.grid_resolution, "clearance_m": test_set.grid_clearance,
+                          "pairs_without_path": summary["episodes"] - summary["spl_episodes"], "detour_pairs": int(test_set.detour.sum())},
         "config": train.config_to_json(config),
         "versions": records.versions(),
         "device": records.device(),
@@ -115,8 +126,57 @@ def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = N
     return result
 
 
+def run_policy(policy: str, env: str = "static_maze", out: str | Path | None = None, scene: str | None = None, seed: int = 0, **overrides) -> dict:
+    """Tests reference policy `policy` on `scene` (default `env`) with the protocol of a run
+    of `env` (its eval fields from `overrides`), prints the table, writes the JSON."""
+    t0 = time.perf_counter()
+    config = replace_checked(train.TrainConfig(), env=env, **overrides)
+    play_env = envs.make_from_spec(scene, config.env_kwargs()) if scene else train.make_env(config)
+    test_set = evaluation.make_test_set(play_env, config.eval_seed, config.eval_episodes, config.eval_pairs, config.detour_ratio)
+    episodes = baselines.player(policy, play_env, test_set)(seed)
+    summary = evaluation.summarize(episodes, test_set.shortest, test_set.detour)
+    result = {
+        "policy": policy,
+        "env": env,
+        "scene": scene or env,
+        "seed": seed,
+        "protocol": {"episodes": config.eval_episodes, "eval_seed": config.eval_seed, "max_steps": play_env.config.max_steps,
+                     "pairs": config.eval_pairs, "detour_ratio": config.detour_ratio},
+        "metrics": summary,
+        "shortest_path": {"grid_resolution_m": test_set.grid_resolution, "clearance_m": test_set.grid_clearance,
+                          "pairs_without_path": summary["episodes"] - summary["spl_episodes"], "detour_pairs": int(test_set.detour.sum())},
+        "env_config": dataclasses.asdict(play_env.config),
+        "versions": records.versions(),
+        "device": records.device(),
+        "wall_s": time.perf_counter() - t0,
+    }
+    path = records.write_json(Path(out) if out else Path("results") / "reference" / f"{(scene or env).replace(':', '_')}-{policy}.json", result)
+    print(f"{policy} on {scene or env}: {config.eval_episodes} episodes from eval_seed {config.eval_seed}, at most {play_env.config.max_steps} steps")
+    print(format_table(summary))
+    print(f"wrote {path}")
+    return result
+
+
+def parse_policy_args(args: dict) -> dict:
+    unknown = sorted(set(args) - set(POLICY_OPTIONS))
+    if unknown:
+        raise ConfigError(f"unknown option {unknown[0]} with POLICY; valid options: {', '.join(POLICY_OPTIONS)}")
+    if args["POLICY"] not in baselines.NAMES:
+        raise ConfigError(f"unknown policy {args['POLICY']!r}; choose one of: {', '.join(baselines.NAMES)}")
+    options = {"policy": args["POLICY"], "env": args.get("ENV", "static_maze"), "out": args.get("OUT"), "scene": args.get("SCENE"),
+               "seed": coerce("SEED", args.get("SEED", "0"), int)}
+    for option, field in (("EPISODES", "eval_episodes"), ("EVAL_SEED", "eval_seed"), ("PAIRS", "eval_pairs"), ("DETOUR_RATIO", "detour_ratio")):
+        if option in args:
+            options[field] = args[option]
+    return options
+
+
 def parse_args(argv: list[str]) -> dict:
     args = parse_key_values(argv)
+    if "POLICY" in args:
+        if "RUN" in args:
+            raise ConfigError("give RUN=<run folder> (a trained policy) or POLICY=<reference policy>, not both")
+        return parse_policy_args(args)
     unknown = sorted(set(args) - set(OPTIONS))
     if unknown:
         raise ConfigError(f"unknown option {unknown[0]}; valid options: {', '.join(OPTIONS)}")
@@ -125,7 +185,7 @@ def parse_args(argv: list[str]) -> dict:
     options = {"run_dir": args["RUN"], "out": args.get("OUT"), "algo": args.get("ALGO"), "env": args.get("ENV"), "scene": args.get("SCENE")}
     if "STEP" in args:
         options["step"] = coerce("STEP", args["STEP"], int)
-    for option, field in (("EPISODES", "eval_episodes"), ("EVAL_SEED", "eval_seed")):
+    for option, field in (("EPISODES", "eval_episodes"), ("EVAL_SEED", "eval_seed"), ("PAIRS", "eval_pairs"), ("DETOUR_RATIO", "detour_ratio")):
         if option in args:
             options[field] = args[option]
     return options
@@ -136,7 +196,8 @@ def main(argv: list[str]) -> dict:
         print(__doc__)
         return {}
     try:
-        return run(**parse_args(argv))
+        options = parse_args(argv)
+        return run_policy(**options) if "policy" in options else run(**options)
     except (ConfigError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         raise SystemExit(2) from None

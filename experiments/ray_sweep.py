@@ -97,7 +97,7 @@ def task_resources(ray, devices: int) -> dict:
 def _train_program(sweep: sweeps.SweepConfig, index: int) -> list[dict]:
     """On a worker: the records of program `index` of the sweep's plan."""
     cells = sweeps.plan(sweep)[index]
-    out = sweeps.run_program(sweep, cells, sweeps.compile_program(sweep, cells), {}, f"program {index + 1}", progress=False)
+    out = sweeps.run_program(sweep, cells, sweeps.compile_program(sweep, cells, sweeps.TestSets()), f"program {index + 1}", progress=False)
     _die_once_for_tests(cells)
     return out
 

@@ -73,8 +73,9 @@ def play(trainer: train.Trainer, state) -> list[dict]:
     """The run's first `eval_episodes` test episodes, each a dict of `start` (its reset
     mjx.Data), `qpos` and `position` per step, `steps` and `outcome`."""
     count = trainer.config.eval_episodes
-    played = jax.device_get(train.make_evaluate(trainer, trace=count)(state))
-    starts = jax.device_get(episode_starts(trainer.env, jax.random.PRNGKey(trainer.config.eval_seed), count))
+    test_set = train.make_test_set(trainer)
+    played = jax.device_get(train.make_evaluate(trainer, test_set, trace=count)(state))
+    starts = jax.device_get(episode_starts(trainer.env, test_set.keys))
     episodes = []
     for i in range(count):
         steps = int(played["steps"][i])

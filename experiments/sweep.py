@@ -76,6 +76,7 @@ import itertools
 import json
 import re
 import sys
+import threading
 import time
 import typing
 from concurrent.futures import ThreadPoolExecutor
@@ -87,13 +88,13 @@ import jax
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import distributed, envs, records, train
+from irm_nav import baselines, distributed, envs, records, train
 from irm_nav.agents.common import Hyper
 from irm_nav.config import ConfigError, parse_key_values, replace_checked, require
-from irm_nav.evaluation import shortest_success_paths, summarize
-from irm_nav.geodesic import FreeSpaceGrid
+from irm_nav.evaluation import TestSet
 
 METHODS = ("ddpg", "a3c", "td3", "icm_td3", "irm_td3")
+Method = typing.Literal[train.Algo, "planner", "dwa", "random"]  # the learners and the reference policies (irm_nav.baselines)
 RewardMode = typing.get_type_hints(envs.NavConfig)["reward_mode"]  # the env's choices
 # The GPU sweep's runs: see "Sizing" above.
 GPU_SIZING = dict(
@@ -103,12 +104,20 @@ GPU_SIZING = dict(
 QUICK_SIZING = dict(total_env_steps=3_200, eval_episodes=100)
 QUICK = dict(name="quick", seeds=2, reward_modes=("dense",), bootstrap_reps=2_000)
 INCOMPLETE = 3  # exit code while cells are left
+# per logging call and run: curve name -> `train.summarize_call` key
+CURVES = {
+    "success_rate": "train/success_rate",
+    "intrinsic_reward": "reward/intrinsic",
+    "intrinsic_share": "train/intrinsic_share",
+    "episode_return": "train/episode_return",
+    "goals": "train/goals",
+}
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
     name: str = "table1"  # results go to <out>/<name>/
-    methods: tuple[train.Algo, ...] = METHODS  # in the paper's Table 1 order
+    methods: tuple[Method, ...] = METHODS  # in the paper's Table 1 order; planner, dwa, random: reference rows
     seeds: int = 5  # seeds seed, seed + 1, ... (the `seed` training field, 0 unless set)
     scenes: tuple[str, ...] = ("static_maze",)
     reward_modes: tuple[RewardMode, ...] = ("dense", "sparse")
@@ -117,11 +126,13 @@ class SweepConfig:
     bootstrap_reps: int = 10_000  # stratified bootstrap resamples of the IQM intervals
     budget_s: float = 0.0  # start no program after this many seconds (0: no limit)
     quick: bool = False  # the smoke-run sizing on the test preset
+    preset: typing.Literal["gpu", "cpu"] = "gpu"  # gpu: GPU_SIZING on the gpu preset; cpu: the cpu preset as it is
     report_only: bool = False  # write the outputs of the saved cells, train nothing
     devices: int = 0  # devices of this host a program uses (0: all)
     parallel: typing.Literal["seeds", "envs"] = "seeds"  # what is split over them: the runs, or each run's environments
     train_overrides: tuple[str, ...] = ()  # "field=value" or "field=v1|v2"; env fields as "env.field=value"
     eval_scenes: tuple[str, ...] = ()  # scene specs the trained policies are also tested on (name or name:layouts)
+    pair_with: str = "td3"  # the reference cell of the paired comparisons: method, or method:field=value,...
 
     def check(self) -> None:
         require(re.fullmatch(r"[\w.-]+", self.name) is not None, f"NAME must be letters, digits, '_', '-' or '.', got {self.name!r}")
@@ -138,6 +149,9 @@ class SweepConfig:
         require(self.bootstrap_reps >= 100, f"bootstrap_reps must be >= 100, got {self.bootstrap_reps}")
         require(self.budget_s >= 0, f"budget_s must be >= 0, got {self.budget_s}")
         require(self.devices >= 0, f"devices must be >= 0 (0: all of this host's), got {self.devices}")
+        method, _, values = self.pair_with.partition(":")
+        require(method in typing.get_args(train.Algo), f"PAIR_WITH={self.pair_with!r}: unknown method {method!r}; choose one of: {', '.join(typing.get_args(train.Algo))}")
+        require(all("=" in item for item in values.split(",")) if values else True, f"PAIR_WITH={self.pair_with!r} must be method or method:field=value,...")
         owned = {"algo": "METHODS", "env": "SCENES", "env.reward_mode": "REWARDS", "env_overrides": "env.<field>=value", "devices": "DEVICES and PARALLEL=envs"}
         for item in self.train_overrides:
             field, sep, value = item.partition("=")
@@ -173,6 +187,10 @@ def plan(sweep: SweepConfig) -> list[list[Cell]]:
     hyper_axes = {k: v for k, v in axes.items() if k in Hyper._fields}
     programs = []
     for scene, reward_mode, method in itertools.product(sweep.scenes, sweep.reward_modes, sweep.methods):
+        if method in baselines.NAMES:  # nothing to train: one cell, tested with the sweep's settings
+            config = _train_config(sweep, "td3", scene, reward_mode, fixed)
+            programs.append([Cell(f"{scene}-{reward_mode}-{method}", method, scene, reward_mode, (), config)])
+            continue
         for static in _combinations(static_axes):
             program = []
             for hyper in _combinations(hyper_axes):
@@ -191,14 +209,15 @@ def _combinations(axes: dict) -> list[tuple[tuple[str, str], ...]]:
 def _train_config(sweep: SweepConfig, method: str, scene: str, reward_mode: str, fields: dict) -> train.TrainConfig:
     env_items = tuple(f"{k[4:]}={v}" for k, v in fields.items() if k.startswith("env.")) + (f"reward_mode={reward_mode}",)
     train_fields = {k: v for k, v in fields.items() if not k.startswith("env.")}
-    sizing = QUICK_SIZING if sweep.quick else GPU_SIZING
-    preset = "test" if sweep.quick else "gpu"
+    sizing = QUICK_SIZING if sweep.quick else GPU_SIZING if sweep.preset == "gpu" else {}
+    preset = "test" if sweep.quick else sweep.preset
     split_envs = {"devices": sweep.device_count()} if sweep.parallel == "envs" else {}
     return train.make_config(preset, **{**sizing, **train_fields, **split_envs}, algo=method, env=scene, env_overrides=env_items)
 
 
-def seeds_of(sweep: SweepConfig, config: train.TrainConfig) -> list[int]:
-    return [config.seed + i for i in range(sweep.seeds)]
+def seeds_of(sweep: SweepConfig, config: train.TrainConfig, method: str | None = None) -> list[int]:
+    """The cell's seeds; a deterministic reference policy has one run."""
+    return [config.seed] if method in baselines.DETERMINISTIC else [config.seed + i for i in range(sweep.seeds)]
 
 
 # -- one program: train all its runs vmapped, then test them ------------------------------
@@ -206,8 +225,9 @@ def seeds_of(sweep: SweepConfig, config: train.TrainConfig) -> list[int]:
 
 class Program(NamedTuple):
     """One program compiled: its trainer, the AOT-compiled init, chunk and test functions,
-    the keys and `Hyper` values of its runs (cell r // seeds, seed r % seeds), and per
-    EVAL_SCENES spec the scene and its compiled test (state -> episodes of every run)."""
+    the keys and `Hyper` values of its runs (cell r // seeds, seed r % seeds), its test set,
+    and per EVAL_SCENES spec the scene, its test set and its compiled test (state ->
+    episodes of every run)."""
 
     trainer: train.Trainer
     init: typing.Callable
@@ -215,27 +235,48 @@ class Program(NamedTuple):
     evaluate: typing.Callable
     keys: jax.Array
     hypers: Hyper
-    elsewhere: tuple[tuple[str, envs.NavEnv, typing.Callable], ...]
+    test_set: TestSet
+    elsewhere: tuple[tuple[str, envs.NavEnv, TestSet, typing.Callable], ...]
     compile_s: float
 
 
-def compile_program(sweep: SweepConfig, cells: list[Cell]) -> Program:
+class TestSets:
+    """The test set of each scene spec and test settings, drawn once for the whole sweep:
+    every run of every program tests the same pairs of a scene. Thread-safe (programs
+    compile on a worker thread)."""
+
+    def __init__(self):
+        self._sets, self._lock = {}, threading.Lock()
+
+    def get(self, spec: str, trainer: train.Trainer, env: envs.NavEnv) -> TestSet:
+        cfg = trainer.config
+        key = (spec, json.dumps(records.jsonable(dataclasses.asdict(env.config))), cfg.eval_seed, cfg.eval_episodes, cfg.eval_pairs, cfg.detour_ratio)
+        with self._lock:
+            if key not in self._sets:
+                self._sets[key] = train.make_test_set(trainer, env)
+            return self._sets[key]
+
+
+def compile_program(sweep: SweepConfig, cells: list[Cell], test_sets: TestSets) -> Program:
     t0 = time.perf_counter()
     trainer = train.make_train(cells[0].config)
     runs = [(cell, seed) for cell in cells for seed in seeds_of(sweep, cells[0].config)]
     keys = jp.stack([jax.random.PRNGKey(seed) for _, seed in runs])
     hypers = jax.tree.map(lambda *xs: jp.stack(xs), *(train.hyper_from_config(cell.config) for cell, _ in runs))
     split_runs = sweep.device_count() if sweep.parallel == "seeds" else 1
-    init, chunk, evaluate = distributed.compile_runs(trainer, train.make_evaluate(trainer, sweep.trace_episodes), keys, hypers, split_runs)
+    test_set = test_sets.get(cells[0].scene, trainer, trainer.env)
+    evaluate = train.make_evaluate(trainer, test_set, sweep.trace_episodes)
+    init, chunk, evaluate = distributed.compile_runs(trainer, evaluate, keys, hypers, split_runs)
     elsewhere = []
     for spec in sweep.eval_scenes:
         env = envs.make_from_spec(spec, trainer.config.env_kwargs())
-        test = jax.jit(jax.vmap(train.make_evaluate(trainer._replace(env=env)))).lower(init.out_info).compile()
-        elsewhere.append((spec, env, test))
-    return Program(trainer, init, chunk, evaluate, keys, hypers, tuple(elsewhere), time.perf_counter() - t0)
+        there = test_sets.get(spec, trainer, env)
+        test = jax.jit(jax.vmap(train.make_evaluate(trainer._replace(env=env), there))).lower(init.out_info).compile()
+        elsewhere.append((spec, env, there, test))
+    return Program(trainer, init, chunk, evaluate, keys, hypers, test_set, tuple(elsewhere), time.perf_counter() - t0)
 
 
-def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shortest_cache: dict, label: str, progress: bool = True) -> list[dict]:
+def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, label: str, progress: bool = True) -> list[dict]:
     """Trains and tests the cells of one compiled program; returns one record per cell."""
     from tqdm import tqdm
 
@@ -243,7 +284,8 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shorte
     runs = len(compiled.keys)
     t1 = time.perf_counter()
     state = compiled.init(compiled.keys, compiled.hypers)
-    curves = {"env_steps": [], "success_rate": [], "intrinsic_reward": [], "episode_return": []}
+    curves = {name: [] for name in ("env_steps", *CURVES)}
+    totals = {name: np.zeros(runs) for name in ("updates", "actor_updates")}
     last = []
     bar = tqdm(total=trainer.num_calls, desc=label, unit="call", disable=not progress, dynamic_ncols=True)
     for _ in range(trainer.num_calls):
@@ -252,9 +294,10 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shorte
         metrics = jax.device_get(metrics)
         last = [train.summarize_call(jax.tree.map(itemgetter(r), metrics)) for r in range(runs)]
         curves["env_steps"].append(int(state.env_steps[0]))
-        curves["success_rate"].append([s["train/success_rate"] for s in last])
-        curves["intrinsic_reward"].append([s["reward/intrinsic"] for s in last])
-        curves["episode_return"].append([s["train/episode_return"] for s in last])
+        for name, key in CURVES.items():
+            curves[name].append([s[key] for s in last])
+        totals["updates"] += [s["updates"] for s in last]
+        totals["actor_updates"] += [s.get("actor_updates", 1.0) * s["updates"] for s in last]
         rate = float(np.sum(metrics["count/env_steps"])) / (time.perf_counter() - t_call)
         bar.update(1)
         bar.set_postfix_str(f"{rate / 1e3:,.0f}k env-steps/s  train success {np.mean(curves['success_rate'][-1]):.2f}")
@@ -263,13 +306,11 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shorte
 
     episodes = jax.device_get(compiled.evaluate(state))
     problems = [train.find_nan(last[r], jax.tree.map(itemgetter(r), state)) for r in range(runs)]
-    shortest = _shortest_paths(shortest_cache, cells[0].scene, trainer.env, episodes)
-    per_run = [summarize(jax.tree.map(itemgetter(r), episodes), shortest) for r in range(runs)]
+    per_run = [train.summarize_test(jax.tree.map(itemgetter(r), episodes), compiled.test_set) for r in range(runs)]
     elsewhere = {}
-    for spec, env, test in compiled.elsewhere:
-        there = jax.device_get(test(state))
-        paths = _shortest_paths(shortest_cache, spec, env, there)
-        elsewhere[spec] = [summarize(jax.tree.map(itemgetter(r), there), paths) for r in range(runs)]
+    for spec, env, there, test in compiled.elsewhere:
+        played = jax.device_get(test(state))
+        elsewhere[spec] = [train.summarize_test(jax.tree.map(itemgetter(r), played), there) for r in range(runs)]
     t3 = time.perf_counter()
 
     program = {
@@ -294,6 +335,8 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shorte
             "smoke_run": sweep.quick,
             "config": train.config_to_json(cell.config),
             "env_steps_per_seed": curves["env_steps"][-1],
+            "updates_per_seed": totals["updates"][rows],
+            "actor_updates_per_seed": totals["actor_updates"][rows],
             "program": program,
             "per_seed": per_run[rows],
             "elsewhere": {spec: summaries[rows] for spec, summaries in elsewhere.items()},
@@ -301,32 +344,58 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, shorte
             "curves": {"env_steps": curves["env_steps"], **{k: np.asarray(v)[:, rows].T for k, v in curves.items() if k != "env_steps"}},
             "episodes": {
                 **{k: np.asarray(episodes[k])[rows] for k in ("outcome", "steps", "path_length")},
-                "shortest_path": shortest,
+                "shortest_path": compiled.test_set.shortest,
+                "detour": compiled.test_set.detour,
             },
-            "traces": _traces(episodes, c * len(seeds)),
+            "traces": _traces(episodes, c * len(seeds), compiled.test_set),
             "device": records.device(),
             "versions": records.versions(),
         })
     return out
 
 
-def _shortest_paths(cache: dict, scene: str, env, episodes: dict) -> np.ndarray:
-    """The shortest paths of the test pairs of `episodes` (runs first) in `env`'s free space:
-    every run of every program tests the same pairs of a scene, so each is found once."""
-    first = jax.tree.map(itemgetter(0), episodes)
-    pairs = (scene, np.asarray(first["start"]).tobytes(), np.asarray(first["goal"]).tobytes())
-    if pairs not in cache:
-        cache[pairs] = shortest_success_paths(env, first, FreeSpaceGrid(env))
-    return cache[pairs]
-
-
-def _traces(episodes: dict, run: int) -> list[dict]:
-    """The traced test episodes of one run (its first seed's): path up to each one's end."""
+def _traces(episodes: dict, run: int, test_set: TestSet) -> list[dict]:
+    """The traced test episodes of one run (its first seed's): path up to each one's end,
+    and the reset key the report redraws its start from."""
     if "trace_position" not in episodes:
         return []
     steps, outcome = np.asarray(episodes["steps"][run]), np.asarray(episodes["outcome"][run])
     positions = np.asarray(episodes["trace_position"][run])
-    return [{"position": positions[j, : steps[j] + 1], "steps": steps[j], "outcome": outcome[j]} for j in range(len(positions))]
+    return [{"position": positions[j, : steps[j] + 1], "steps": steps[j], "outcome": outcome[j], "key": np.asarray(test_set.keys[j])}
+            for j in range(len(positions))]
+
+
+def run_reference(sweep: SweepConfig, cell: Cell, test_sets: TestSets) -> dict:
+    """The record of a reference policy's cell (irm_nav.baselines): no training; its test on
+    the sweep's test set (and EVAL_SCENES), once, or once per seed for the random policy."""
+    t0 = time.perf_counter()
+    trainer = train.Trainer(cell.config, train.make_env(cell.config), None, None, None, None, 0)
+    seeds = seeds_of(sweep, cell.config, cell.method)
+    test_set = test_sets.get(cell.scene, trainer, trainer.env)
+    play = baselines.player(cell.method, trainer.env, test_set, sweep.trace_episodes)
+    runs = [play(seed) for seed in seeds]
+    elsewhere = {}
+    for spec in sweep.eval_scenes:
+        env = envs.make_from_spec(spec, cell.config.env_kwargs())
+        there = test_sets.get(spec, trainer, env)
+        play_there = baselines.player(cell.method, env, there)
+        elsewhere[spec] = [train.summarize_test(play_there(seed), there) for seed in seeds]
+    eval_s = time.perf_counter() - t0
+    stacked = {k: np.stack([np.asarray(r[k]) for r in runs]) for k in runs[0]}
+    return {
+        "id": cell.id, "method": cell.method, "scene": cell.scene, "reward_mode": cell.reward_mode, "values": {},
+        "seeds": seeds, "smoke_run": sweep.quick, "reference_policy": True, "config": train.config_to_json(cell.config),
+        "env_steps_per_seed": 0, "updates_per_seed": [0] * len(seeds), "actor_updates_per_seed": [0] * len(seeds),
+        "program": {"cells": [cell.id], "runs": len(seeds), "devices": 1, "compile_s": 0.0, "train_s": 0.0, "eval_s": eval_s, "env_steps_per_s": 0.0},
+        "per_seed": [train.summarize_test(r, test_set) for r in runs],
+        "elsewhere": elsewhere,
+        "diverged": [None] * len(seeds),
+        "curves": {"env_steps": []},
+        "episodes": {**{k: stacked[k] for k in ("outcome", "steps", "path_length")}, "shortest_path": test_set.shortest, "detour": test_set.detour},
+        "traces": _traces(stacked, 0, test_set),
+        "device": records.device(),
+        "versions": records.versions(),
+    }
 
 
 # -- the sweep ------------------------------------------------------------------------------
@@ -346,7 +415,7 @@ def is_done(sweep: SweepConfig, cell: Cell) -> bool:
     # a field added to TrainConfig since the cell was saved trained at its default (devices)
     config = {**records.jsonable(train.config_to_json(train.TrainConfig())), **saved["config"]}
     differ = sorted(k for k in wanted if config.get(k) != wanted[k])
-    differ += [] if saved["seeds"] == seeds_of(sweep, cell.config) else ["seeds"]
+    differ += [] if saved["seeds"] == seeds_of(sweep, cell.config, cell.method) else ["seeds"]
     differ += [] if sorted(saved.get("elsewhere", {})) == sorted(sweep.eval_scenes) else ["EVAL_SCENES"]
     if differ:
         raise ConfigError(f"{path} was trained with other settings ({', '.join(differ)}); choose another NAME or remove it")
@@ -373,7 +442,7 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
     if sweep.report_only:
         left = [cell.id for _, cells in todo for cell in cells]
         todo = []
-    shortest_cache = {}
+    test_sets = TestSets()
     # The next program compiles on a worker thread while this one trains (XLA compiles
     # without the GIL; a GPU program takes about a minute), if the budget will let it start:
     # a program is assumed to take as long as the one before it.
@@ -384,11 +453,16 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
             if sweep.budget_s and started > sweep.budget_s:
                 left += [cell.id for _, program in todo[n:] for cell in program]
                 break
-            compiled = upcoming.result() if upcoming else compile_program(sweep, cells)
-            upcoming = None
-            if n + 1 < len(todo) and (not sweep.budget_s or started + last_s < sweep.budget_s):
-                upcoming = compiler.submit(compile_program, sweep, todo[n + 1][1])
-            for record in run_program(sweep, cells, compiled, shortest_cache, label, progress):
+            if cells[0].method in baselines.NAMES:
+                cell_records = [run_reference(sweep, cells[0], test_sets)]
+            else:
+                compiled = upcoming.result() if upcoming else compile_program(sweep, cells, test_sets)
+                upcoming = None
+                following = next((program for _, program in todo[n + 1 :] if program[0].method not in baselines.NAMES), None)
+                if following and (not sweep.budget_s or started + last_s < sweep.budget_s):
+                    upcoming = compiler.submit(compile_program, sweep, following, test_sets)
+                cell_records = run_program(sweep, cells, compiled, label, progress)
+            for record in cell_records:
                 records.write_json(cell_path(sweep, next(c for c in cells if c.id == record["id"])), record)
                 timing = record["program"]
                 sr = [s["success_rate"] for s in record["per_seed"]]
@@ -423,8 +497,9 @@ def write_outputs(sweep: SweepConfig, programs: list[list[Cell]], wall_s: float)
 _OPTIONS = {
     "NAME": "name", "METHODS": "methods", "SEEDS": "seeds", "SCENES": "scenes", "REWARDS": "reward_modes", "OUT": "out",
     "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s", "DEVICES": "devices", "PARALLEL": "parallel", "EVAL_SCENES": "eval_scenes",
+    "PAIR_WITH": "pair_with", "PRESET": "preset",
 }
-_TRAIN_ALIASES = {"STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "EPISODES": "eval_episodes"}
+_TRAIN_ALIASES = {"STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "EPISODES": "eval_episodes", "PAIRS": "eval_pairs"}
 
 
 def parse_args(argv: list[str]) -> SweepConfig:

@@ -1,19 +1,32 @@
 """The tables and figures of a sweep, from its saved cells (`experiments.sweep` writes them).
 
-A setting is a scene x reward mode x list values; its rows are the methods. Over the seeds
-of a cell each figure gets its mean with a 95 % Student t interval and the interquartile
-mean (IQM, rliable's `aggregate_iqm`) with a 95 % stratified bootstrap interval (rliable's
-`get_interval_estimates`, percentile method). A seed where a figure is undefined (ASS of a
-seed without successes) is left out of that figure's statistics; `seeds_defined` counts
-the rest. Files (in results/<NAME>/):
+A setting is a scene x reward mode; its rows are its cells (a method, with the list values
+it was trained with). Over the seeds of a cell each figure gets its mean with a 95 %
+Student t interval and the interquartile mean (IQM, rliable's `aggregate_iqm`) with a 95 %
+stratified bootstrap interval (rliable's `get_interval_estimates`, percentile method). A
+seed where a figure is undefined (ASS of a seed without successes) is left out of that
+figure's statistics; `seeds_defined` counts the rest.
+
+Paired comparisons. Every cell is compared with its setting's reference cell (PAIR_WITH:
+a method, optionally with list values, `td3` by default): all cells share seeds and test
+pairs, so the difference of a figure is taken seed by seed, d_s = x_s - x_s(reference),
+and reported as the mean of d with its 95 % paired t interval over the seeds both have.
+
+Exploration. From the training curves: the env steps (per seed) at which its training
+episodes had reached 100 goals in all, and the share of seeds whose held-out success
+reached 50 %.
+
+Files (in results/<NAME>/):
 
   table1.md / table1.csv  the paper's Table 1: SR, CR, ASS, CS, timeouts (of each seed's
-                          test episodes), and SPL, per method; per EVAL_SCENES scene, SR and
-                          CR there (the csv: every figure)
+                          test episodes), SPL, SR and timeouts on the detour pairs, gradient
+                          and actor updates, per cell; the paired differences and the
+                          exploration figures; per EVAL_SCENES scene, SR and CR there (the
+                          csv: every figure)
   fig5_steps_hist.png     steps of successful test episodes per method (per test of
                           eval_episodes, averaged over seeds), with the count within 0-80 steps
   fig6_timeouts.png       timeout episodes per method (mean over seeds, t interval)
-  learning_curves.png     training success rate and intrinsic reward per step vs env steps
+  learning_curves.png     training success rate and the weighted bonus's share of the reward vs env steps
                           per seed: mean over seeds, shaded from the lowest to the highest seed
   trajectories.png        the first test episodes of each method's first seed, top down
   summary.json            every number above, per-seed figures, and the wall-clock of each stage
@@ -34,6 +47,7 @@ from pathlib import Path
 
 import jax
 import matplotlib
+from jax import numpy as jp
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -44,10 +58,10 @@ from irm_nav import envs, records, train  # noqa: E402
 from irm_nav.config import replace_checked  # noqa: E402
 from irm_nav.envs import COLLISION, GOAL  # noqa: E402
 from irm_nav.evaluation import episode_starts  # noqa: E402
-from irm_nav.stats import mean_or_nan, t_interval  # noqa: E402
+from irm_nav.stats import mean_or_nan, t_interval, wilson_interval  # noqa: E402
 
-# (key in the per-seed summaries, column, scale and format in the markdown table, upper
-# bound of the figure: t intervals over a few seeds are clipped to [0, bound])
+# (key in `seed_figures`, column, scale and format in the markdown table, upper bound of the
+# figure: t intervals over a few seeds are clipped to [0, bound])
 TABLE = (
     ("success_rate", "SR (%)", 100.0, ".1f", 1.0),
     ("collision_rate", "CR (%)", 100.0, ".1f", 1.0),
@@ -55,7 +69,16 @@ TABLE = (
     ("cs", "CS (steps)", 1.0, ".1f", "max_steps"),
     ("timeouts", "timeouts", 1.0, ".1f", "episodes"),
     ("spl", "SPL", 1.0, ".3f", 1.0),
+    ("detour_success_rate", "detour SR (%)", 100.0, ".1f", 1.0),
+    ("detour_timeouts", "detour timeouts", 1.0, ".1f", "episodes"),
+    ("updates", "updates (k)", 1e-3, ".1f", np.inf),
+    ("actor_updates", "actor updates (k)", 1e-3, ".1f", np.inf),
 )
+PAIRED = ("success_rate", "detour_timeouts", "timeouts")
+# what the reference rows are (irm_nav.baselines), in their labels
+REFERENCE_ROWS = {"planner": "sees the map: upper reference, 1 run", "dwa": "lidar only, 1 run", "random": "uniform actions"}  # the figures compared seed by seed with the reference
+GOALS_FOR_FIRST = 100  # exploration: env steps until the training episodes reached this many goals
+REACHED = 0.5  # exploration: the held-out success a seed must reach
 ELSEWHERE = ("success_rate", "collision_rate")  # the TABLE figures table1.md shows per eval scene
 SMOKE = "SMOKE RUN (--quick): tiny networks and budgets; these numbers test the pipeline, not the methods"
 FAST_STEPS = 80  # fig5 counts successes within 0-80 steps, as the paper does
@@ -80,7 +103,7 @@ def write(out_dir: Path, sweep, cells: list[dict], wall_s: float) -> list[Path]:
     t0 = time.perf_counter()
     groups = settings(cells)
     smoke = any(cell["smoke_run"] for cell in cells)
-    rows = aggregate(groups, sweep.bootstrap_reps)
+    rows = aggregate(groups, sweep.bootstrap_reps, getattr(sweep, "pair_with", "td3"))
     paths = [
         records.write_text(out_dir / "table1.md", table_markdown(rows, groups, sweep.bootstrap_reps, smoke)),
         records.write_text(out_dir / "table1.csv", table_csv(rows, smoke)),
@@ -111,31 +134,151 @@ def write(out_dir: Path, sweep, cells: list[dict], wall_s: float) -> list[Path]:
 
 
 def settings(cells: list[dict]) -> dict[str, list[dict]]:
-    """The cells grouped by setting (scene, reward mode, list values), in sweep order."""
+    """The cells grouped by setting (scene, reward mode), in sweep order."""
     groups = {}
     for cell in cells:
-        label = ", ".join([cell["scene"], f"{cell['reward_mode']} reward", *(f"{k}={v}" for k, v in cell["values"].items())])
-        groups.setdefault(label, []).append(cell)
+        groups.setdefault(f"{cell['scene']}, {cell['reward_mode']} reward", []).append(cell)
     return groups
 
 
-def aggregate(groups: dict[str, list[dict]], reps: int) -> list[dict]:
-    """One row per setting and method: each TABLE figure over the seeds."""
+def cell_label(cell: dict) -> str:
+    """The method, with the list values the cell was trained with; a reference policy's
+    row says what it is."""
+    values = ", ".join(f"{k}={v}" for k, v in cell["values"].items())
+    if cell.get("reference_policy"):
+        return f"{cell['method']} ({REFERENCE_ROWS.get(cell['method'], 'reference')})"
+    return f"{cell['method']} ({values})" if values else cell["method"]
+
+
+def seed_figures(cell: dict) -> list[dict]:
+    """Per seed, every TABLE figure (None where undefined), and under <figure>_ci its 95 %
+    interval over that seed's test episodes where the summary has one."""
+    out = []
+    for i, summary in enumerate(cell["per_seed"]):
+        detour = summary.get("detour") or {}
+        episodes = summary["episodes"]
+        figures = {key: summary.get(key) for key in ("success_rate", "collision_rate", "ass", "cs", "timeouts", "spl")}
+        figures.update({
+            "detour_success_rate": detour.get("success_rate"),
+            "detour_timeouts": detour.get("timeouts"),
+            "updates": _at(cell.get("updates_per_seed"), i),
+            "actor_updates": _at(cell.get("actor_updates_per_seed"), i),
+        })
+        intervals = {key: summary.get(f"{key}_ci") for key in ("success_rate", "collision_rate", "ass", "cs", "spl")}
+        intervals["timeouts"] = _scaled(summary.get("timeout_rate_ci"), episodes)
+        intervals["detour_success_rate"] = detour.get("success_rate_ci")
+        intervals["detour_timeouts"] = _scaled(detour.get("timeout_rate_ci"), detour.get("episodes"))
+        figures.update({f"{key}_ci": value for key, value in intervals.items() if value is not None})
+        out.append(figures)
+    return out
+
+
+def _scaled(interval, n):
+    return None if interval is None or n is None else [n * x if x is not None else None for x in interval]
+
+
+def _at(values, i):
+    return None if values is None else values[i]
+
+
+def aggregate(groups: dict[str, list[dict]], reps: int, reference: str = "td3") -> list[dict]:
+    """One row per cell: each TABLE figure over the seeds, its paired differences with the
+    setting's reference cell, and its exploration figures."""
     rows = []
     for label, cells in groups.items():
+        ref = reference_cell(cells, reference)
         for cell in cells:
             row = {"setting": label, "scene": cell["scene"], "reward_mode": cell["reward_mode"], "values": cell["values"],
-                   "method": cell["method"], "seeds": len(cell["seeds"]), "episodes_per_seed": cell["per_seed"][0]["episodes"]}
+                   "method": cell["method"], "label": cell_label(cell), "seeds": len(cell["seeds"]),
+                   "episodes_per_seed": cell["per_seed"][0]["episodes"], "detour_pairs": _detour_pairs(cell),
+                   "reference_policy": bool(cell.get("reference_policy"))}
             limits = {"episodes": row["episodes_per_seed"], "max_steps": _env_config(cell["config"]).max_steps}
-            row.update(_figures(cell["per_seed"], limits, reps))
+            row.update(_figures(seed_figures(cell), limits, reps))
             # the eval scenes keep the training env's max_steps and the cell's eval_episodes
-            row["elsewhere"] = {spec: _figures(per_seed, limits, reps) for spec, per_seed in cell.get("elsewhere", {}).items()}
+            row["elsewhere"] = {spec: _figures(seed_figures({**cell, "per_seed": per_seed}), limits, reps)
+                                for spec, per_seed in cell.get("elsewhere", {}).items()}
+            row["paired"] = paired_differences(cell, ref) if ref is not None and ref is not cell else None
+            row["reference"] = None if ref is None else cell_label(ref)
+            row["exploration"] = exploration(cell)
             rows.append(row)
     return rows
 
 
+def _detour_pairs(cell: dict) -> int | None:
+    detour = cell["per_seed"][0].get("detour")
+    return None if detour is None else detour["episodes"]
+
+
+def reference_cell(cells: list[dict], reference: str) -> dict | None:
+    """The cell of `reference` ("method" or "method:field=value,..."): of that method, with
+    those values; None if the setting has none (or several match)."""
+    method, _, values = reference.partition(":")
+    wanted = dict(item.split("=", 1) for item in values.split(",")) if values else {}
+    matches = [c for c in cells if c["method"] == method and all(_same(c["values"].get(k), v) for k, v in wanted.items())]
+    if not wanted and len(matches) > 1:  # a method trained with several values: the one without any
+        matches = [c for c in matches if not c["values"]]
+    return matches[0] if len(matches) == 1 else None
+
+
+def _same(a, b) -> bool:
+    if a is None:
+        return False
+    try:
+        return float(a) == float(b)
+    except ValueError:
+        return str(a) == str(b)
+
+
+def paired_differences(cell: dict, ref: dict) -> dict:
+    """Per PAIRED figure: the mean over shared seeds of (cell - reference), its 95 % paired t
+    interval, the number of seeds, and both means. A cell with one run (a deterministic
+    reference policy) is paired with every seed of the other."""
+    mine, theirs = seed_figures(cell), seed_figures(ref)
+    if len(mine) == 1 or len(theirs) == 1:
+        pairs = [(m, t) for m in mine for t in theirs]
+    else:
+        at = dict(zip(ref["seeds"], theirs))
+        pairs = [(m, at[s]) for s, m in zip(cell["seeds"], mine) if s in at]
+    out = {}
+    for key in PAIRED:
+        value = lambda figures: np.nan if figures[key] is None else figures[key]
+        a = np.array([value(m) for m, _ in pairs], float)
+        b = np.array([value(t) for _, t in pairs], float)
+        d = a - b
+        out[key] = {"mean": mean_or_nan(d), "ci": t_interval(d), "seeds": int(np.sum(np.isfinite(d))),
+                    "cell_mean": mean_or_nan(a), "reference_mean": mean_or_nan(b)}
+    return out
+
+
+def first_goals(cell: dict, goals: int = GOALS_FOR_FIRST) -> list[float]:
+    """Per seed, the env steps of the logging call by which its training episodes had
+    reached `goals` goals (NaN if they never did)."""
+    steps = np.asarray(cell["curves"]["env_steps"], float)
+    if not len(steps):  # nothing trained (a reference policy)
+        return [float("nan")] * len(cell["seeds"])
+    per_call = np.asarray(cell["curves"].get("goals", np.zeros((len(cell["seeds"]), len(steps)))), float)
+    out = []
+    for row in np.atleast_2d(per_call):
+        reached = np.flatnonzero(np.cumsum(row) >= goals)
+        out.append(float(steps[reached[0]]) if len(reached) else float("nan"))
+    return out
+
+
+def exploration(cell: dict) -> dict:
+    first = np.array(first_goals(cell))
+    success = np.array([s["success_rate"] for s in cell["per_seed"]], float)
+    reached = int(np.sum(success >= REACHED))
+    return {
+        "first_goals": first.tolist(),
+        "first_goals_median": float(np.median(first[np.isfinite(first)])) if np.isfinite(first).any() else float("nan"),
+        "seeds_with_goals": int(np.sum(np.isfinite(first))),
+        "seeds_reached": reached,
+        "seeds_reached_ci": wilson_interval(reached, len(success)),
+    }
+
+
 def _figures(per_seed: list[dict], limits: dict, reps: int) -> dict:
-    """Each TABLE figure over the seeds' summaries: mean, t interval, IQM, bootstrap interval."""
+    """Each TABLE figure over the seeds' figures: mean, t interval, IQM, bootstrap interval."""
     library, metrics = load_rliable()
     values = np.array([[np.nan if s[key] is None else s[key] for key, *_ in TABLE] for s in per_seed], float)
     columns = [col[np.isfinite(col)] for col in values.T]
@@ -143,6 +286,8 @@ def _figures(per_seed: list[dict], limits: dict, reps: int) -> dict:
     out = {}
     for (key, *_, bound), column, point, interval in zip(TABLE, columns, iqm, iqm_ci):
         ci = t_interval(column, bounds=(0.0, limits.get(bound, bound)))
+        if len(per_seed) == 1 and per_seed[0].get(f"{key}_ci") is not None:  # one run: the interval over its episodes
+            ci = tuple(np.nan if x is None else float(x) for x in per_seed[0][f"{key}_ci"])
         out[key] = {"mean": mean_or_nan(column), "ci": ci, "iqm": point, "iqm_ci": interval, "seeds_defined": len(column)}
     return out
 
@@ -176,12 +321,17 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
     for label, cells in groups.items():
         config = cells[0]["config"]
         setting = [r for r in rows if r["setting"] == label]
+        detour = setting[0]["detour_pairs"]
         lines += [
             f"## {label}", "",
-            f"{config['eval_episodes']} test episodes per seed (start/goal pairs from eval_seed {config['eval_seed']}, "
-            f"at most {_env_config(config).max_steps} steps, deterministic policy), {setting[0]['seeds']} seeds per method, "
+            f"{config['eval_episodes']} test episodes per seed (start/goal pairs from eval_seed {config['eval_seed']}"
+            f"{', detour pairs only' if config.get('eval_pairs') == 'detour' else ''}, "
+            f"at most {_env_config(config).max_steps} steps, deterministic policy), {setting[0]['seeds']} seeds per cell, "
             f"{config['total_env_steps']:,} training env steps per seed, trained on {', '.join(_trained_on(cells))}. "
-            "timeouts: episodes of a test that hit the step limit.", "",
+            "timeouts: episodes of a test that hit the step limit; a row of 1 run (a deterministic reference policy) "
+            "gives the 95 % interval over its test episodes (Wilson for rates) instead"
+            + (f"; detour: the {detour} pairs whose shortest path is >= {config.get('detour_ratio', 1.3)}x the straight line."
+               if detour is not None else "."), "",
         ]
         specs = _specs(setting)
         if specs:
@@ -191,13 +341,51 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
         header = [column for _, column, *_ in TABLE] + [f"{column} {spec}" for spec, (_, column, *_) in extra]
         for statistic, caption in (("mean", "Mean over seeds [95 % t interval]"),
                                    ("iqm", f"IQM over seeds [95 % stratified bootstrap interval, rliable, {reps:,} resamples]")):
-            lines += [f"{caption}:", "", "| method | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
+            lines += [f"{caption}:", "", "| cell | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
             for row in setting:
                 cells_text = [_estimate(row[key], statistic, scale, fmt, row["seeds"]) for key, _, scale, fmt, _ in TABLE]
                 cells_text += [_estimate(row["elsewhere"][spec][key], statistic, scale, fmt, row["seeds"]) for spec, (key, _, scale, fmt, _) in extra]
-                lines.append(f"| {row['method']} | " + " | ".join(cells_text) + " |")
+                lines.append(f"| {row['label']} | " + " | ".join(cells_text) + " |")
             lines.append("")
+        lines += _paired_markdown(setting) + _exploration_markdown(setting)
     return "\n".join(lines)
+
+
+def _paired_markdown(setting: list[dict]) -> list[str]:
+    compared = [row for row in setting if row["paired"]]
+    if not compared:
+        return []
+    columns = {key: column for key, column, *_ in TABLE}
+    scales = {key: (scale, fmt) for key, _, scale, fmt, _ in TABLE}
+    lines = [f"Paired with {compared[0]['reference']} (the same seeds and test pairs): mean difference over seeds, cell minus reference "
+             "[95 % paired t interval]:", "",
+             "| cell | " + " | ".join(f"diff. {columns[key]}" for key in PAIRED) + " | seeds |", "|---" * (len(PAIRED) + 2) + "|"]
+    for row in compared:
+        texts = []
+        for key in PAIRED:
+            d = row["paired"][key]
+            scale, fmt = scales[key]
+            texts.append(f"{_signed(d['mean'], scale, fmt)} [{_signed(d['ci'][0], scale, fmt)}, {_signed(d['ci'][1], scale, fmt)}]")
+        lines.append(f"| {row['label']} | " + " | ".join(texts) + f" | {row['paired'][PAIRED[0]]['seeds']} |")
+    return lines + [""]
+
+
+def _signed(x: float, scale: float, fmt: str) -> str:
+    return format(scale * x, "+" + fmt) if np.isfinite(x) else "n/a"
+
+
+def _exploration_markdown(setting: list[dict]) -> list[str]:
+    lines = [f"Exploration: env steps per seed until its training episodes reached {GOALS_FOR_FIRST} goals (median over the seeds "
+             f"that did), and the seeds whose held-out SR reached {100 * REACHED:.0f} % [95 % Wilson interval of the share]:", "",
+             f"| cell | first {GOALS_FOR_FIRST} goals (M env steps) | seeds that got there | seeds with SR >= {100 * REACHED:.0f} % |",
+             "|---|---|---|---|"]
+    for row in (r for r in setting if not r["reference_policy"]):
+        e = row["exploration"]
+        lo, hi = e["seeds_reached_ci"]
+        median = f"{e['first_goals_median'] / 1e6:.3f}" if np.isfinite(e["first_goals_median"]) else "never"
+        lines.append(f"| {row['label']} | {median} | {e['seeds_with_goals']} of {row['seeds']} | "
+                     f"{e['seeds_reached']} of {row['seeds']} [{100 * lo:.0f}, {100 * hi:.0f}] % |")
+    return lines + [""]
 
 
 def _trained_on(cells: list[dict]) -> list[str]:
@@ -221,24 +409,33 @@ def _number(x: float, scale: float, fmt: str) -> str:
 
 
 def table_csv(rows: list[dict], smoke: bool) -> str:
-    """Method rows; rates as fractions; per figure: mean, t interval, IQM, bootstrap interval;
-    then the same for every eval scene, as <scene>/<figure>_..."""
+    """Cell rows; rates as fractions; per figure: mean, t interval, IQM, bootstrap interval;
+    then the same for every eval scene, as <scene>/<figure>_...; the paired differences
+    with the reference (paired/<figure>_...), and the exploration figures."""
     specs = _specs(rows)
-    header = ["run", "scene", "reward_mode", "values", "method", "seeds", "episodes_per_seed"]
+    header = ["run", "scene", "reward_mode", "values", "method", "seeds", "episodes_per_seed", "detour_pairs"]
     for prefix in ["", *(f"{spec}/" for spec in specs)]:
         for key, *_ in TABLE:
             header += [f"{prefix}{key}_{s}" for s in ("mean", "ci_lo", "ci_hi", "iqm", "iqm_lo", "iqm_hi", "seeds_defined")]
+    header += ["reference"] + [f"paired/{key}_{s}" for key in PAIRED for s in ("mean", "ci_lo", "ci_hi", "seeds")]
+    header += ["first_goals_median", "seeds_with_goals", "seeds_reached"]
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(header)
     for row in rows:
         line = ["smoke" if smoke else "sweep", row["scene"], row["reward_mode"], ";".join(f"{k}={v}" for k, v in row["values"].items()),
-                row["method"], row["seeds"], row["episodes_per_seed"]]
+                row["method"], row["seeds"], row["episodes_per_seed"], row["detour_pairs"]]
         for figures in [row, *(row["elsewhere"][spec] for spec in specs)]:
             for key, *_ in TABLE:
                 f = figures[key]
                 line += [f["mean"], *f["ci"], f["iqm"], *f["iqm_ci"], f["seeds_defined"]]
-        writer.writerow(["" if isinstance(x, float) and not np.isfinite(x) else x for x in line])
+        line.append(row["reference"] if row["paired"] else "")
+        for key in PAIRED:
+            d = row["paired"][key] if row["paired"] else {"mean": np.nan, "ci": (np.nan, np.nan), "seeds": ""}
+            line += [d["mean"], *d["ci"], d["seeds"]]
+        e = row["exploration"]
+        line += [e["first_goals_median"], e["seeds_with_goals"], e["seeds_reached"]]
+        writer.writerow(["" if (isinstance(x, float) and not np.isfinite(x)) or x is None else x for x in line])
     return buffer.getvalue()
 
 
@@ -258,7 +455,7 @@ def fig5_steps_hist(groups: dict, rows: list[dict]):
             fast = np.mean(np.sum(success & (steps <= FAST_STEPS), axis=1))
             ax.text(0.97, 0.95, f"{fast:.1f} of {episodes} in 0-{FAST_STEPS} steps", transform=ax.transAxes, ha="right", va="top",
                     fontsize=8, bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})
-            ax.set_title(f"{cell['method']}\n{label}", fontsize=8)
+            ax.set_title(f"{cell_label(cell)}\n{label}", fontsize=8)
             ax.set_ylim(bottom=0)
             ax.set_xlabel("steps to the goal")
             ax.set_ylabel(f"episodes per test (mean of {seeds} seeds)", fontsize=7)
@@ -277,7 +474,7 @@ def fig6_timeouts(groups: dict, rows: list[dict]):
         ax.bar(x, mean, yerr=error, capsize=3, color="tab:orange")
         for xi, m in zip(x, mean):
             ax.text(xi, m, f"{m:.1f}", ha="center", va="bottom", fontsize=8)
-        ax.set_xticks(x, [r["method"] for r in setting], rotation=30, fontsize=8)
+        ax.set_xticks(x, [r["label"] for r in setting], rotation=30, fontsize=8, ha="right")
         ax.set_ylabel(f"timeouts per test of {setting[0]['episodes_per_seed']} episodes")
         ax.set_title(f"{label}\n(mean over {setting[0]['seeds']} seeds, 95 % t interval)", fontsize=8)
     return fig
@@ -286,12 +483,15 @@ def fig6_timeouts(groups: dict, rows: list[dict]):
 def learning_curves(groups: dict, rows: list[dict]):
     fig, axes = _grid(len(groups), 2, 5.0, 3.2)
     for r, (label, cells) in enumerate(groups.items()):
-        for c, (key, ylabel) in enumerate((("success_rate", "training success rate"), ("intrinsic_reward", "intrinsic reward per step"))):
+        panels = (("success_rate", "training success rate"), ("intrinsic_share", "weighted bonus's share of the reward"))
+        for c, (key, ylabel) in enumerate(panels):
             ax = axes[r, c]
             for cell in cells:
+                if key not in cell["curves"]:  # a reference row without training
+                    continue
                 x = np.asarray(cell["curves"]["env_steps"])
                 y = np.asarray(cell["curves"][key], float)  # (seeds, calls)
-                (line,) = ax.plot(x, np.mean(y, axis=0), marker=".", label=cell["method"])
+                (line,) = ax.plot(x, np.mean(y, axis=0), marker=".", label=cell_label(cell))
                 ax.fill_between(x, np.min(y, axis=0), np.max(y, axis=0), color=line.get_color(), alpha=0.2)
             ax.set_xlabel("env steps per seed")
             ax.set_ylabel(ylabel)
@@ -308,7 +508,7 @@ def trajectories(groups: dict, rows: list[dict]):
         if not traced:
             axes[g, 0].text(0.5, 0.5, "no traced episodes (TRACE=0)", ha="center", transform=axes[g, 0].transAxes)
             continue
-        env, starts = _test_starts(cells[0]["config"], traced)
+        env, starts = _test_starts(cells[0]["config"], [trace["key"] for trace in cells[0]["traces"]])
         for j in range(traced):
             data = jax.tree.map(itemgetter(j), starts)
             for c, cell in enumerate(cells):
@@ -318,18 +518,17 @@ def trajectories(groups: dict, rows: list[dict]):
                 path = np.asarray(trace["position"])
                 ax.plot(path[:, 0], path[:, 1], color=OUTCOME_COLOURS.get(trace["outcome"], "tab:orange"), lw=1.5)
                 outcome = {GOAL: "goal", COLLISION: "collision"}.get(trace["outcome"], "timeout")
-                ax.set_title(f"{cell['method']}: {outcome} at step {trace['steps']}", fontsize=8)
+                ax.set_title(f"{cell_label(cell)}: {outcome} at step {trace['steps']}", fontsize=8)
                 ax.set_xticks([])
                 ax.set_yticks([])
             axes[g * traced + j, 0].set_ylabel(f"{label}\ntest episode {j + 1}", fontsize=8)
     return fig
 
 
-def _test_starts(config: dict, count: int):
-    """The env of a cell and the reset states of its first `count` test episodes."""
-    config = train.config_from_json(config)
-    env = train.make_env(config)
-    return env, episode_starts(env, jax.random.PRNGKey(config.eval_seed), count)
+def _test_starts(config: dict, keys: list):
+    """The env of a cell and the reset states of the test episodes of `keys`."""
+    env = train.make_env(train.config_from_json(config))
+    return env, episode_starts(env, jp.asarray(np.asarray(keys, np.uint32)))
 
 
 def _env_config(config: dict) -> envs.NavConfig:

@@ -1,13 +1,23 @@
 """Evaluation episodes and their figures.
 
-`run_episodes` plays `num_episodes` episodes at once (vmapped), each until its first end
-(goal, collision or the step limit), and returns per-episode arrays. `summarize` turns them
-into the paper's test figures, each with a 95 % interval (`irm_nav.stats`): Wilson for
-rates, Student t for means over episodes; NaN where a figure is undefined (no successes:
-no ASS). Given the shortest path of each start/goal pair (`shortest_success_paths`) it adds
-SPL, success weighted by path length (Anderson et al. 2018, "On evaluation of embodied
-navigation agents"): the mean over episodes of S_i * l_i / max(p_i, l_i), with S_i success,
-p_i the path driven and l_i the shortest collision-free path that reaches the goal.
+A test set (`make_test_set`) is the reset keys of the test episodes, drawn from a seed that
+training never uses, with each start/goal pair's shortest collision-free path and whether
+it needs a detour: shortest path >= `detour_ratio` x the straight line, both measured to
+the goal disc (less `goal_radius`). With pairs="detour" it holds detour pairs only.
+
+`run_episodes` plays the test set's episodes at once (vmapped), each until its first end
+(goal, collision or the step limit), and returns per-episode arrays. A policy is either
+obs -> action (the agents' deterministic policies) or, wrapped as a `StatePolicy`,
+(states, context, key) -> action: it sees the env state (the planner reads the robot's
+pose), a per-episode context (the planner's path) and a key (the random policy).
+
+`summarize` turns the episodes into the paper's test figures, each with a 95 % interval
+(`irm_nav.stats`): Wilson for rates, Student t for means over episodes; NaN where a figure
+is undefined (no successes: no ASS). Given the shortest paths it adds SPL, success weighted
+by path length (Anderson et al. 2018, "On evaluation of embodied navigation agents"): the
+mean over episodes of S_i * l_i / max(p_i, l_i), with S_i success, p_i the path driven and
+l_i the shortest collision-free path that reaches the goal; given the detour mask, the
+rates on the detour pairs alone (`summary["detour"]`).
 """
 
 from __future__ import annotations
@@ -41,28 +51,53 @@ METRICS = (
 )
 
 
-def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, trace: int = 0) -> dict:
+class StatePolicy(NamedTuple):
+    """A policy that sees more than the observation: `act(states, context, key)` -> actions
+    for the batch of episodes, `context` a per-episode pytree (leading axis: episodes) or None."""
+
+    act: Callable
+
+
+class TestSet(NamedTuple):
+    keys: jax.Array  # (N, 2) reset keys of the test episodes
+    start: np.ndarray  # (N, 2)
+    goal: np.ndarray  # (N, 2)
+    layout: np.ndarray  # (N,) the episode's wall layout (0 in scenes with one)
+    shortest: np.ndarray  # (N,) l_i of SPL: shortest path into the goal disc (m), NaN without one
+    detour: np.ndarray  # (N,) bool: the pair needs a detour
+    detour_ratio: float
+    grid_resolution: float  # m, of the free-space grid the shortest paths were searched on
+    grid_clearance: float  # m, from the obstacles of that grid's free cells
+
+
+def _act(policy, state, context, key):
+    return policy.act(state, context, key) if isinstance(policy, StatePolicy) else policy(state.obs)
+
+
+def run_episodes(env, policy, keys: jax.Array, trace: int = 0, context=None, policy_key: jax.Array | None = None) -> dict:
     """Per-episode outcome, steps, path length, start and goal positions and distance, and
-    the wall layout (0 in scenes with one).
+    the wall layout (0 in scenes with one), of the episodes reset from `keys` (N, 2).
 
     With `trace` > 0 also `trace_position` (trace, max_steps + 1, 2) and `trace_qpos`
     (trace, max_steps + 1, nq): the base position and qpos of the first `trace` episodes
     from their start on, meaningful up to each one's `steps` (the env is not reset after an
     episode's end, only no longer counted)."""
-    states = jax.vmap(env.reset)(jax.random.split(key, num_episodes))
+    num_episodes = keys.shape[0]
+    states = jax.vmap(env.reset)(keys)
     pos0 = jax.vmap(lambda d: env.base_pose(d)[0])(states.pipeline_state)
     goal = jax.vmap(env.goal_position)(states.pipeline_state)
     layout = jax.vmap(env.layout)(states.pipeline_state)
     zeros = jp.zeros(num_episodes, jp.int32)
     step = jax.vmap(env.step)
+    policy_key = jax.random.PRNGKey(0) if policy_key is None else policy_key
 
     def traced(state):
         data = jax.tree.map(lambda x: x[:trace], state.pipeline_state)
         return jax.vmap(lambda d: env.base_pose(d)[0])(data), data.qpos
 
-    def body(carry, _):
+    def body(carry, t):
         state, active, outcome, steps, path = carry
-        state = step(state, policy(state.obs))
+        state = step(state, _act(policy, state, context, jax.random.fold_in(policy_key, t)))
         ended = active & (state.done > 0)
         outcome = jp.where(ended, state.info["outcome"], outcome)
         steps = jp.where(ended, state.info["step_count"], steps)
@@ -70,7 +105,7 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, trace
         return (state, active & ~ended, outcome, steps, path), traced(state) if trace else None
 
     init = (states, jp.ones(num_episodes, bool), zeros, zeros, jp.zeros(num_episodes))
-    (_, _, outcome, steps, path), trail = jax.lax.scan(body, init, None, length=env.config.max_steps)
+    (_, _, outcome, steps, path), trail = jax.lax.scan(body, init, jp.arange(env.config.max_steps))
     out = {
         "outcome": outcome,
         "steps": steps,
@@ -86,11 +121,35 @@ def run_episodes(env, policy: Callable, key: jax.Array, num_episodes: int, trace
     return out
 
 
-def episode_starts(env, key: jax.Array, count: int):
-    """The reset states (`mjx.Data`, batched) of the first `count` episodes that
-    `run_episodes(env, _, key, n)` plays, for any n >= count: JAX's default (partitionable)
-    threefry makes `split(key, count)` the first `count` keys of `split(key, n)`."""
-    return jax.jit(jax.vmap(env.reset))(jax.random.split(key, count)).pipeline_state
+def episode_starts(env, keys: jax.Array):
+    """The reset states (`mjx.Data`, batched) of the episodes of `keys`."""
+    return jax.jit(jax.vmap(env.reset))(keys).pipeline_state
+
+
+def make_test_set(env, seed: int, episodes: int, pairs: str = "all", detour_ratio: float = 1.3, grid: FreeSpaceGrid | None = None) -> TestSet:
+    """The first `episodes` start/goal pairs drawn from `seed` (pairs="detour": the first that
+    need a detour), with their shortest paths. Keys are `split(PRNGKey(seed), n)`, whose
+    first k are those of any longer split (JAX's default, partitionable threefry), so a
+    larger draw keeps the pairs of a smaller one."""
+    grid = grid or FreeSpaceGrid(env)
+    key = jax.random.PRNGKey(seed)
+    drawn = episodes if pairs == "all" else 8 * episodes
+    while True:
+        keys = jax.random.split(key, drawn)
+        data = episode_starts(env, keys)
+        start = np.asarray(jax.vmap(lambda d: env.base_pose(d)[0])(data))
+        goal, layout = np.asarray(jax.vmap(env.goal_position)(data)), np.asarray(jax.vmap(env.layout)(data))
+        shortest = shortest_success_paths(env, {"start": start, "goal": goal, "layout": layout}, grid)
+        straight = np.maximum(np.linalg.norm(goal - start, axis=-1) - env.config.goal_radius, 1e-9)
+        detour = np.isfinite(shortest) & (shortest >= detour_ratio * straight)
+        chosen = np.arange(episodes) if pairs == "all" else np.flatnonzero(detour)[:episodes]
+        if len(chosen) == episodes:
+            break
+        if drawn >= 512 * episodes:
+            raise ValueError(f"fewer than {episodes} of {drawn} pairs drawn from seed {seed} need a detour of {detour_ratio}x in {env.config.scene!r}")
+        drawn *= 4
+    picked = (x[chosen] for x in (keys, start, goal, layout, shortest, detour))
+    return TestSet(*picked, detour_ratio, grid.resolution, grid.clearance)
 
 
 def shortest_success_paths(env, episodes: dict, grid: FreeSpaceGrid | None = None) -> np.ndarray:
@@ -109,21 +168,20 @@ def spl_terms(success: np.ndarray, path_length: np.ndarray, shortest: np.ndarray
     return np.where(np.isfinite(shortest), np.where(success, ratio, 0.0), np.nan)
 
 
-def summarize(episodes: dict, shortest: np.ndarray | None = None) -> dict:
+DETOUR_FIGURES = ("success_rate", "collision_rate", "timeout_rate")
+
+
+def summarize(episodes: dict, shortest: np.ndarray | None = None, detour: np.ndarray | None = None) -> dict:
     """The figures of `METRICS` with their intervals (`<key>_ci`), and the counts behind them.
 
     Rates and counts are over all episodes; ASS and CS over the successes and collisions;
     path length is each episode's odometer at its end. SPL only with `shortest` (l_i per
-    episode), averaged over the `spl_episodes` episodes whose l_i is defined."""
+    episode), averaged over the `spl_episodes` episodes whose l_i is defined. With `detour`
+    (a bool per episode), `detour` holds the counts and rates of the detour pairs alone."""
     outcome = np.asarray(episodes["outcome"])
     steps = np.asarray(episodes["steps"])
     path = np.asarray(episodes["path_length"], dtype=float)
-    n = len(outcome)
-    counts = {"successes": GOAL, "collisions": COLLISION, "timeouts": TIMEOUT}
-    out = {"episodes": n, **{name: int(np.sum(outcome == code)) for name, code in counts.items()}}
-    for metric in METRICS[:3]:
-        out[metric.key] = out[metric.count] / n if n else float("nan")
-        out[f"{metric.key}_ci"] = wilson_interval(out[metric.count], n)
+    out = _rates(outcome)
     samples = {"ass": steps[outcome == GOAL], "cs": steps[outcome == COLLISION], "path_length": path}
     if shortest is not None:
         terms = spl_terms(outcome == GOAL, path, np.asarray(shortest, dtype=float))
@@ -132,6 +190,18 @@ def summarize(episodes: dict, shortest: np.ndarray | None = None) -> dict:
     for key, values in samples.items():
         out[key] = mean_or_nan(values)
         out[f"{key}_ci"] = t_interval(values)
+    if detour is not None:
+        out["detour"] = _rates(outcome[np.asarray(detour, bool)])
+    return out
+
+
+def _rates(outcome: np.ndarray) -> dict:
+    n = len(outcome)
+    counts = {"successes": GOAL, "collisions": COLLISION, "timeouts": TIMEOUT}
+    out = {"episodes": n, **{name: int(np.sum(outcome == code)) for name, code in counts.items()}}
+    for metric in METRICS[:3]:
+        out[metric.key] = out[metric.count] / n if n else float("nan")
+        out[f"{metric.key}_ci"] = wilson_interval(out[metric.count], n)
     return out
 
 
@@ -149,4 +219,11 @@ def format_table(summary: dict) -> str:
         lines.append(f"{metric.label:<34} {text}")
     if "spl_episodes" in summary:
         lines.append(f"{'SPL averaged over':<34} {summary['spl_episodes']:>9}   episodes whose pair has a path")
+    if "detour" in summary:
+        d = summary["detour"]
+        lines.append(f"{'detour pairs':<34} {d['episodes']:>9}   of {summary['episodes']}")
+        for metric in METRICS[:3]:
+            value, (lo, hi) = d[metric.key], d[f"{metric.key}_ci"]
+            text = f"{100 * value:8.1f}%   [{100 * lo:.1f}, {100 * hi:.1f}] % (Wilson); {d[metric.count]} of {d['episodes']}" if d["episodes"] else "      n/a"
+            lines.append(f"{'  ' + metric.label:<34} {text}")
     return "\n".join(lines)

@@ -19,6 +19,11 @@ free space of the robot's centre:
   built when a pair of that layout first asks for it, and each pair uses its episode's.
 - a pair with no path (a point sealed off at this clearance or resolution, or in an
   occupied cell) gets NaN; SPL leaves such episodes out and reports how many it kept.
+
+With `wall_cost` > 0 a move costs more near the walls: its length times the mean of its two
+cells' costs, 1 + wall_cost * max(0, preferred_clearance - clearance) / preferred_clearance,
+so that the cheapest path keeps to the middle of corridors and doors (the planner's
+`cost_to_go` fields; SPL uses the plain lengths, wall_cost = 0).
 """
 
 from __future__ import annotations
@@ -47,10 +52,11 @@ _SOURCES_PER_CALL = 128  # Dijkstra sources per call: bounds its (sources, cells
 
 
 class FreeSpaceGrid:
-    def __init__(self, env, resolution: float = 0.05, clearance: float | None = None):
+    def __init__(self, env, resolution: float = 0.05, clearance: float | None = None, wall_cost: float = 0.0, preferred_clearance: float = 1.0):
         self.env = env
         self.resolution = resolution
         self.clearance = float(robot.FOOTPRINT_HALF[1]) if clearance is None else clearance
+        self.wall_cost, self.preferred_clearance = wall_cost, preferred_clearance
         # jitted, it compiles once per shape of points; op by op, each of its dozen ops would
         # (the segment checks come in many shapes: most of a CPU sweep's test time)
         self._clearance = jax.jit(env.static_clearance)
@@ -58,6 +64,36 @@ class FreeSpaceGrid:
         self.shape = tuple(int(n) for n in np.ceil((np.asarray(env.arena_hi) - self.lo) / resolution))
         self._centres = self.lo + (np.stack(np.meshgrid(*(np.arange(n) for n in self.shape), indexing="ij"), -1) + 0.5) * resolution
         self._layouts = {}  # layout -> (free cells, graph)
+
+    def cost_to_go(self, goals, layouts=None) -> np.ndarray:
+        """(N, *shape) float32: for each goal (N, 2), every cell's path cost to it (the length
+        where wall_cost = 0), inf in occupied cells and cells with no path."""
+        goals = np.asarray(goals, np.float64)
+        layouts = np.zeros(len(goals), int) if layouts is None else np.asarray(layouts, int)
+        out = np.full((len(goals), *self.shape), np.inf, np.float32)
+        for layout in np.unique(layouts):
+            rows = np.flatnonzero(layouts == layout)
+            free, graph = self._layout(int(layout))
+            cells = self._cell(goals[rows], free)
+            for first in range(0, len(rows), _SOURCES_PER_CALL):
+                block = slice(first, first + _SOURCES_PER_CALL)
+                usable = cells[block] >= 0
+                if usable.any():
+                    distances = dijkstra(graph, directed=False, indices=cells[block][usable])
+                    out[rows[block][usable]] = distances.reshape(-1, *self.shape)
+        return out
+
+    def cell_centre(self, index: np.ndarray) -> np.ndarray:
+        return self.lo + (np.asarray(index) + 0.5) * self.resolution
+
+    def _layout(self, layout: int):
+        """(free cells, move graph) of a layout, built once."""
+        if layout not in self._layouts:
+            clearance = np.asarray(self._clearance(jp.asarray(self._centres, jp.float32), layout))
+            free = clearance >= self.clearance
+            cost = 1.0 + self.wall_cost * np.maximum(0.0, self.preferred_clearance - clearance) / self.preferred_clearance
+            self._layouts[layout] = free, self._graph(free, cost if self.wall_cost > 0 else None)
+        return self._layouts[layout]
 
     def shortest_paths(self, starts, goals, layouts=None) -> np.ndarray:
         """Lengths (m) of the shortest collision-free paths from starts[i] to goals[i] (N, 2),
@@ -71,10 +107,7 @@ class FreeSpaceGrid:
         return lengths
 
     def _in_layout(self, layout: int, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        if layout not in self._layouts:
-            free = self._keeps_clearance(self._centres, layout)
-            self._layouts[layout] = free, self._graph(free)
-        free, graph = self._layouts[layout]
+        free, graph = self._layout(layout)
         lengths = np.full(len(starts), np.nan)
         start_cells, goal_cells = self._cell(starts, free), self._cell(goals, free)
         usable = (start_cells >= 0) & (goal_cells >= 0)
@@ -101,7 +134,7 @@ class FreeSpaceGrid:
         ok = inside & free[index[:, 0], index[:, 1]]
         return np.where(ok, np.ravel_multi_index(index.T, self.shape), -1)
 
-    def _graph(self, free: np.ndarray):
+    def _graph(self, free: np.ndarray, cost: np.ndarray | None = None):
         ids = np.arange(free.size).reshape(self.shape)
         rows, cols, weights = [], [], []
         for (di, dj), crossed in _MOVES:
@@ -111,7 +144,8 @@ class FreeSpaceGrid:
             src = ids[ok]
             rows.append(src)
             cols.append(src + di * self.shape[1] + dj)
-            weights.append(np.full(len(src), np.hypot(di, dj) * self.resolution))
+            length = np.full(len(src), np.hypot(di, dj) * self.resolution)
+            weights.append(length if cost is None else length * 0.5 * (cost.ravel()[src] + cost.ravel()[src + di * self.shape[1] + dj]))
         n = free.size
         return coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
 

@@ -20,6 +20,12 @@ class Transition(NamedTuple):
     terminal: jp.ndarray  # 1 at goal or collision; 0 at timeouts, which bootstrap
     discount: jp.ndarray  # discount ** (steps taken), for the bootstrap
     step_obs: jp.ndarray  # the observation one step after `obs` (ICM and REM learn on single steps)
+    # Only for an agent that learns the bonus with its own value head (None, so not stored,
+    # otherwise): the one-step bonus and terminal flag of the first step, and the
+    # observation the agent acted from next, the next episode's first after an end
+    step_intrinsic: jp.ndarray | None = None
+    step_terminal: jp.ndarray | None = None
+    continued_obs: jp.ndarray | None = None  # for non-episodic bonuses only
 
 
 def make_buffer(capacity: int, sample_size: int, min_size: int):
@@ -27,9 +33,12 @@ def make_buffer(capacity: int, sample_size: int, min_size: int):
     return flashbax.make_item_buffer(max_length=capacity, min_length=min_size, sample_batch_size=sample_size, add_batches=True)
 
 
-def example_transition(obs_size: int, action_size: int) -> Transition:
+def example_transition(obs_size: int, action_size: int, step_fields: bool = False, continued: bool = False) -> Transition:
+    """A zero transition of the stored structure: with `step_fields` the one-step bonus and
+    terminal, with `continued` the continued observation too."""
     zero, obs = jp.zeros(()), jp.zeros(obs_size)
-    return Transition(obs, jp.zeros(action_size), zero, zero, obs, zero, zero, obs)
+    extra = dict(step_intrinsic=zero, step_terminal=zero) if step_fields else {}
+    return Transition(obs, jp.zeros(action_size), zero, zero, obs, zero, zero, obs, **extra, continued_obs=obs if continued else None)
 
 
 def n_step(window: Transition, done: jp.ndarray, discount) -> Transition:
@@ -52,4 +61,7 @@ def n_step(window: Transition, done: jp.ndarray, discount) -> Transition:
         terminal=at_stop(window.terminal),
         discount=discount ** (stop + 1).astype(jp.float32),
         step_obs=window.next_obs[0],
+        step_intrinsic=None if window.step_intrinsic is None else window.step_intrinsic[0],
+        step_terminal=None if window.step_terminal is None else window.step_terminal[0],
+        continued_obs=None if window.continued_obs is None else window.continued_obs[0],
     )

@@ -31,12 +31,12 @@ from typing import Literal, NamedTuple
 import jax
 from jax import numpy as jp
 
-from irm_nav import envs, multihost, records
+from irm_nav import envs, evaluation, multihost, records
 from irm_nav.agents import make_agent
 from irm_nav.agents.common import Hyper
 from irm_nav.checkpoint import Checkpointer, load_config, save_config
 from irm_nav.config import ConfigError, describe, parse_key_values, replace_checked, require
-from irm_nav.evaluation import run_episodes, summarize
+from irm_nav.evaluation import TestSet
 
 Algo = Literal["irm_td3", "icm_td3", "td3", "ddpg", "a3c"]
 
@@ -65,18 +65,24 @@ class TrainConfig:
     tau: float = 0.005
     policy_noise: float = 0.2  # target policy smoothing (TD3)
     noise_clip: float = 0.5
-    policy_delay: int = 2  # critic updates per actor / target update (TD3 family; DDPG uses 1)
+    policy_delay: int | None = None  # critic updates per actor / target update; None: the algorithm's own (TD3 family 2, DDPG 1)
     expl_noise_start: float = 1.0  # Gaussian exploration noise std, decaying linearly ...
     expl_noise_end: float = 0.1
     expl_noise_decay_steps: int = 20_000_000  # ... over this many env steps
-    # intrinsic reward mechanism (icm_td3, irm_td3)
-    intrinsic_weight: float = 1.0  # r = r_ext + intrinsic_weight * r_int; r_int (divided by the
-    # std of its discounted return) starts near 0.2 per step, as large as the dense external
-    # reward, and falls to about 0.005 as novelty wears off (measured on static_maze)
+    # intrinsic reward mechanism (icm_td3, irm_td3; irm_nav/agents/intrinsic.py): the critic
+    # learns r_ext + w(t) * bonus, the bonus in units of the external return's running std
+    intrinsic_weight: float = 0.1  # w: the bonus's scale as a fraction of the external return's
+    intrinsic_scale: Literal["extrinsic", "none"] = "extrinsic"  # none: the bonus is the normalised r_int itself (~1 % of +-100)
+    intrinsic_schedule: Literal["constant", "linear"] = "constant"  # linear: w decays to 0 over intrinsic_decay_steps
+    intrinsic_decay_steps: int = 0  # env steps (all environments together) of the linear decay
+    intrinsic_episodic: bool = True  # False: intrinsic returns run on across episodes (needs intrinsic_value=separate)
+    intrinsic_value: Literal["shared", "separate"] = "shared"  # separate: a second critic output learns the bonus
+    intrinsic_reward: Literal["stored", "recomputed"] = "stored"  # recomputed: from the current modules at each replay
+    intrinsic_inputs: Literal["no_command", "full"] = "no_command"  # no_command: ICM / REM skip the previous-command slots
     intrinsic_lr: float = 3e-4
     icm_beta: float = 0.2  # ICM loss: (1 - beta) * inverse + beta * forward
     icm_eta: float = 0.01  # ICM reward scale (before normalisation)
-    intrinsic_gamma: float = 0.99  # discount of the intrinsic return whose running std scales rewards
+    intrinsic_gamma: float = 0.99  # discount of the returns whose running stds scale the bonus; of the intrinsic head
     intrinsic_hidden: tuple[int, ...] = (256, 256)
     intrinsic_features: int = 64
     # a3c
@@ -84,12 +90,16 @@ class TrainConfig:
     a3c_lr: float = 3e-4
     entropy_coef: float = 0.01
     value_coef: float = 0.5
+    a3c_normalize: bool = True  # rewards scaled by the running std of the discounted return, advantages standardised per batch
+    a3c_minibatches: int = 1  # gradient steps per rollout, each on one of this many slices of it
     # the loop
     iterations_per_call: int = 50  # iterations per jitted host call (= one log line)
     eval_episodes: int = 1000  # held-out start/goal pairs for evaluation
     eval_seed: int = 2_000_003  # held-out pairs come from this seed, never used in training
     eval_every_calls: int = 25  # 0: evaluate only at the end
     target_success: float = 0.0  # stop once held-out success reaches this (0: train the full budget)
+    detour_ratio: float = 1.3  # a test pair needs a detour if its shortest path >= this x the straight line
+    eval_pairs: Literal["all", "detour"] = "all"  # detour: test on detour pairs only
     checkpoint_every_s: float = 120.0
     # data-parallel training (irm_nav.distributed): environments, batch and replay buffer
     # split evenly over this many devices, gradients averaged; 1 runs on one device
@@ -109,7 +119,25 @@ class TrainConfig:
             require(value % self.devices == 0, f"{name} ({value}) must be a multiple of devices ({self.devices}): each device takes an equal share")
         require(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
         require(len(self.hidden) >= 1 and min(self.hidden) >= 1, f"hidden must list positive layer sizes, got {self.hidden}")
-        require(self.policy_delay >= 1, f"policy_delay must be >= 1, got {self.policy_delay}")
+        require(self.policy_delay is None or self.policy_delay >= 1, f"policy_delay must be >= 1 (or None: the algorithm's own), got {self.policy_delay}")
+        require(self.a3c_minibatches >= 1, f"a3c_minibatches must be >= 1, got {self.a3c_minibatches}")
+        require(
+            self.algo != "a3c" or (self.num_envs // self.devices) % self.a3c_minibatches == 0,
+            f"a3c_minibatches ({self.a3c_minibatches}) must divide each device's environments ({self.num_envs // self.devices}): a slice is whole environments",
+        )
+        require(
+            self.intrinsic_schedule == "constant" or self.intrinsic_decay_steps >= 1,
+            f"intrinsic_schedule=linear needs intrinsic_decay_steps >= 1, got {self.intrinsic_decay_steps}",
+        )
+        require(
+            self.intrinsic_episodic or self.intrinsic_value == "separate",
+            "intrinsic_episodic=false needs intrinsic_value=separate: a non-episodic bonus needs its own value head",
+        )
+        require(
+            self.intrinsic_reward == "stored" or self.intrinsic_value == "separate" or self.n_step == 1,
+            f"intrinsic_reward=recomputed needs n_step=1 or intrinsic_value=separate (an n-step sum holds stored bonuses), got n_step={self.n_step}",
+        )
+        require(self.detour_ratio >= 1, f"detour_ratio must be >= 1, got {self.detour_ratio}")
         require(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
         require(self.a3c_n_steps >= 1, f"a3c_n_steps must be >= 1, got {self.a3c_n_steps}")
         for name in ("actor_lr", "critic_lr", "intrinsic_lr", "a3c_lr"):
@@ -239,6 +267,7 @@ def summarize_call(metrics: dict) -> dict:
     steps = max(m["count/env_steps"], 1.0)
     out = {
         "episodes": m["count/episodes"],
+        "train/goals": m["count/goals"],
         "train/success_rate": m["count/goals"] / episodes,
         "train/collision_rate": m["count/collisions"] / episodes,
         "train/timeout_rate": m["count/timeouts"] / episodes,
@@ -247,6 +276,8 @@ def summarize_call(metrics: dict) -> dict:
         "train/episode_length": m["sum/episode_length"] / episodes,
         "reward/external": m["sum/reward_external"] / steps,
         "reward/intrinsic": m["sum/reward_intrinsic"] / steps,
+        # the weighted bonus's share of all the reward the critic learns from, by magnitude
+        "train/intrinsic_share": m["sum/reward_intrinsic"] / max(m["sum/reward_external_abs"] + m["sum/reward_intrinsic"], 1e-12),
         "updates": m["count/updates"],
     }
     out.update({k.removeprefix("update/"): v for k, v in m.items() if k.startswith("update/")})
@@ -295,13 +326,23 @@ def config_from_json(data: dict) -> TrainConfig:
     return replace_checked(TrainConfig(), **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k in fields})
 
 
-def make_evaluate(trainer: Trainer, trace: int = 0):
-    """A jitted (state) -> per-episode arrays: the deterministic policy on the held-out
-    start/goal pairs drawn from `eval_seed` (the same pairs at every evaluation); `trace`
-    also records the path of the first episodes (`run_episodes`)."""
+def make_test_set(trainer: Trainer, env: envs.NavEnv | None = None) -> TestSet:
+    """The held-out test set of the config (eval_seed, eval_episodes, eval_pairs,
+    detour_ratio) in `env` (default: the trainer's), with shortest paths and detour pairs."""
     cfg = trainer.config
-    key = jax.random.PRNGKey(cfg.eval_seed)
-    return jax.jit(lambda state: run_episodes(trainer.env, trainer.agent.policy(state), key, cfg.eval_episodes, trace))
+    return evaluation.make_test_set(env or trainer.env, cfg.eval_seed, cfg.eval_episodes, cfg.eval_pairs, cfg.detour_ratio)
+
+
+def make_evaluate(trainer: Trainer, test_set: TestSet, trace: int = 0):
+    """A jitted (state) -> per-episode arrays: the deterministic policy on the test set's
+    episodes (the same pairs at every evaluation); `trace` also records the path of the
+    first episodes (`run_episodes`)."""
+    return jax.jit(lambda state: evaluation.run_episodes(trainer.env, trainer.agent.policy(state), test_set.keys, trace))
+
+
+def summarize_test(episodes: dict, test_set: TestSet) -> dict:
+    """The test figures, with SPL and the detour pairs' rates."""
+    return evaluation.summarize(episodes, test_set.shortest, test_set.detour)
 
 
 def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, resume: bool = False, progress: bool = True) -> dict:
@@ -328,7 +369,8 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         state = checkpointer.restore(state)
         print(f"resumed {run_dir} after call {calls_done} ({int(state.env_steps):,} env steps)")
     chunk = jax.jit(trainer.chunk, donate_argnums=0)
-    evaluate = make_evaluate(trainer)
+    test_set = make_test_set(trainer)
+    evaluate = make_evaluate(trainer, test_set)
     logger = Logger(run_dir, enabled=primary)
     bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not (progress and primary), unit="call", dynamic_ncols=True)
     last_save = time.perf_counter()
@@ -348,8 +390,9 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
             summary.update({"time/wall_s": time.perf_counter() - t_start, "time/env_steps_per_s": metrics["count/env_steps"] / dt, "time/updates_per_s": summary["updates"] / dt})
             last = call + 1 == trainer.num_calls
             evaluate_now = last or (config.eval_every_calls and (call + 1) % config.eval_every_calls == 0)
-            eval_summary = summarize(jax.device_get(evaluate(state))) if evaluate_now else {}
-            summary.update({f"eval/{k}": float(eval_summary.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass")})
+            eval_summary = summarize_test(jax.device_get(evaluate(state)), test_set) if evaluate_now else {}
+            summary.update({f"eval/{k}": float(eval_summary.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass", "spl")})
+            summary.update({f"eval/detour_{k}": float(eval_summary.get("detour", {}).get(k, math.nan)) for k in evaluation.DETOUR_FIGURES})
             logger.write(env_steps, summary)
             bar.update(1)
             bar.set_postfix_str(
@@ -370,7 +413,7 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         logger.close()
         checkpointer.close()
     if not eval_summary:
-        eval_summary = summarize(jax.device_get(evaluate(state)))
+        eval_summary = summarize_test(jax.device_get(evaluate(state)), test_set)
     result = {
         "run": str(run_dir),
         "config": config_to_json(config),
@@ -382,8 +425,10 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
     }
     if primary:
         records.write_json(run_dir / "summary.json", result)
+    detour = eval_summary["detour"]
     print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s; held-out success {eval_summary['success_rate']:.3f} "
-          f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes); logs in {run_dir}")
+          f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes; "
+          f"on the {detour['episodes']} detour pairs: success {detour['success_rate']:.3f}, timeouts {detour['timeouts']}); logs in {run_dir}")
     return result
 
 

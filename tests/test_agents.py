@@ -11,7 +11,7 @@ from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec
 from irm_nav.replay import Transition
 
 OBS, ACT = 6, 2
-HYPER = LearnerHyper(*(jp.float32(x) for x in (1e-3, 1e-3, 0.05, 0.2, 0.5, 0.0)))
+HYPER = LearnerHyper(*(jp.float32(x) for x in (1e-3, 1e-3, 0.05, 0.2, 0.5, 0.0, 0.99)))
 
 
 def batch(key, n=32, terminal_every=4):
@@ -157,13 +157,13 @@ def test_intrinsic_return_stops_at_episode_end(intrinsic):
     module, state = intrinsic
     b = batch(jax.random.PRNGKey(3), n=8)
     done = jp.array([0, 1, 0, 0, 1, 0, 0, 0], jp.float32)
-    reward, new, _ = module.collect(state, b.obs, b.action, b.next_obs, done, INTRINSIC_HYPER)
+    reward, new, _ = module.collect(state, b.obs, b.action, b.next_obs, done, b.reward, INTRINSIC_HYPER)
     assert float(jp.min(reward)) >= 0.0
     # the running intrinsic return restarts where an episode ended and keeps going elsewhere
     assert np.all(np.asarray(new.icm_return)[[1, 4]] == 0) and np.all(np.asarray(new.rem_return)[[1, 4]] == 0)
     assert np.all(np.asarray(new.icm_return)[[0, 2, 3]] > 0)
     # a second step: ended environments accumulate only the new episode's reward
-    reward2, newer, _ = module.collect(new, b.obs, b.action, b.next_obs, jp.zeros(8), INTRINSIC_HYPER)
+    reward2, newer, _ = module.collect(new, b.obs, b.action, b.next_obs, jp.zeros(8), b.reward, INTRINSIC_HYPER)
     icm2, _ = module.raw_rewards(new, b.obs, b.action, b.next_obs, 1.0)
     np.testing.assert_allclose(np.asarray(newer.icm_return)[[1, 4]], np.asarray(icm2)[[1, 4]], rtol=1e-6)
 
@@ -223,3 +223,46 @@ def test_n_step_transition_hand_computed():
     np.testing.assert_allclose(np.asarray(t.next_obs)[:, 0], [106, 104, 102])  # obs reached where it stopped
     np.testing.assert_allclose(np.asarray(t.step_obs)[:, 0], [100, 101, 102])  # one step after obs
     np.testing.assert_allclose(np.asarray(t.obs)[:, 0], [0, 1, 2])
+
+
+def test_a3c_scales_rewards_by_the_running_std_of_the_discounted_return():
+    from irm_nav.agents.a3c import scale_rewards
+    from irm_nav.agents.common import RunningMeanStd
+
+    rng = np.random.default_rng(0)
+    reward = rng.normal(size=(2, 5, 3)).astype(np.float32) * 50  # two rollouts of 5 steps, 3 environments
+    done = (rng.uniform(size=(2, 5, 3)) < 0.3).astype(np.float32)
+    rms, ret = RunningMeanStd.create(), jp.zeros(3)
+    expected_ret, seen = np.zeros(3), []
+    for k in range(2):
+        scaled, rms, ret = scale_rewards(jp.asarray(reward[k]), jp.asarray(done[k]), rms, ret, 0.9)
+        for t in range(5):
+            expected_ret = 0.9 * expected_ret + reward[k, t]
+            seen.append(expected_ret.copy())
+            expected_ret *= 1 - done[k, t]
+        np.testing.assert_allclose(np.asarray(scaled), reward[k] / np.sqrt(np.var(seen)), rtol=1e-3)
+    np.testing.assert_allclose(np.asarray(ret), expected_ret, rtol=1e-5)
+
+
+def test_a2c_advantages_are_standardised_per_batch():
+    policy = lambda p, obs: (obs @ p, jp.zeros((obs.shape[0], 1)))
+    value = lambda p, obs: jp.zeros(obs.shape[0])
+    obs = jp.ones((4, 1))
+    params = {"policy": jp.ones((1, 1)), "value": None}
+    u = jp.array([[2.0], [0.0], [1.0], [1.0]])
+    returns = jp.array([10.0, 30.0, 20.0, 20.0])  # advantages (values 0): standardised to [-1.41, 1.41, 0, 0]
+    _, parts = losses.a2c_loss(params, policy, value, obs, u, returns, 0.5, 0.0, normalize_advantage=True)
+    log_prob = -0.5 * (np.array([2.0, 0.0, 1.0, 1.0]) - 1.0) ** 2 - 0.5 * np.log(2 * np.pi)
+    adv = np.array([-1.0, 1.0, 0.0, 0.0]) * np.sqrt(2.0)
+    assert float(parts["a3c/policy_loss"]) == pytest.approx(-np.mean(log_prob * adv), rel=1e-4)
+
+
+def test_policy_delay_defaults_to_each_algorithms_own_and_can_equalise_actor_updates():
+    from irm_nav import train
+    from irm_nav.agents import make_agent
+    from tests.point_env import PointGoal
+
+    delay = lambda algo, **kw: make_agent(algo, train.make_config("test", algo=algo, **kw), PointGoal()).learner.spec.policy_delay
+    assert (delay("td3"), delay("irm_td3"), delay("ddpg")) == (2, 2, 1)
+    # the fair arms: TD3 with DDPG's actor-update count, DDPG with TD3's
+    assert (delay("td3", policy_delay=1), delay("ddpg", policy_delay=2)) == (1, 2)

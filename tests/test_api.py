@@ -14,7 +14,7 @@ from irm_nav.envs.wrappers import AutoReset
 
 def test_names_and_defaults():
     assert envs.names()[0] == "static_maze"
-    assert set(envs.names()) == {"static_maze", "random_boxes", "empty", "dynamic_obstacles", "procedural_maze"}
+    assert set(envs.names()) == {"static_maze", "random_boxes", "empty", "dynamic_obstacles", "procedural_maze", "trap_probe"}
     cfg = envs.default_config("static_maze")
     assert (cfg.lidar_beams, cfg.n_bins, cfg.lidar_max_range, cfg.max_steps, cfg.dynamics) == (180, 20, 10.0, 300, "planar")
 

@@ -50,7 +50,7 @@ def assert_trees_close(a, b):
 def test_td3_updates_on_shards_equal_the_updates_on_their_whole_batch():
     # two updates: the critic, then (policy_delay 2) the actor and the Polyak targets; no
     # target smoothing noise, so the devices' own keys play no part
-    hyper = LearnerHyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 1.0)))
+    hyper = LearnerHyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 1.0, 0.99)))
     whole, sharded = TD3(LearnerSpec(), (16, 16), OBS, ACT), TD3(LearnerSpec(), (16, 16), OBS, ACT, axis_name=AXIS)
     state = jax.jit(whole.init)(jax.random.PRNGKey(0), hyper)
     batches = [random_batch(i) for i in (1, 2)]
@@ -72,25 +72,25 @@ def test_icm_rem_and_their_normalisers_on_shards_equal_the_whole_batch():
     config = IntrinsicConfig(use_icm=True, use_rem=True, hidden=(16, 16), features=8)
     whole, sharded = Intrinsic(config, OBS, ACT), Intrinsic(config, OBS, ACT, axis_name=AXIS)
     batch = random_batch(4)
-    data = (batch.obs, batch.action, batch.next_obs, batch.terminal)  # one environment per transition
+    data = (batch.obs, batch.action, batch.next_obs, batch.terminal, batch.reward)  # one environment per transition
 
     def step(module):
-        def collect_and_update(state, obs, action, next_obs, done):
-            reward, state, _ = module.collect(state, obs, action, next_obs, done, hyper)
+        def collect_and_update(state, obs, action, next_obs, done, reward_ext):
+            reward, state, _ = module.collect(state, obs, action, next_obs, done, reward_ext, hyper)
             return reward, module.update(state, obs, action, next_obs, hyper)[0]
 
         return collect_and_update
 
     state = jax.jit(whole.init, static_argnums=1)(jax.random.PRNGKey(5), BATCH, hyper)
     reward, expected = jax.jit(step(whole))(state, *data)
-    per_env = lambda tree, local: tree.replace(icm_return=local, rem_return=local)  # each device's environments
+    per_env = lambda tree, local: tree.replace(icm_return=local, rem_return=local, ext_return=local)  # each device's environments
     axes = per_env(jax.tree.map(lambda _: None, state), 0)  # the returns split, the rest the same on every device
-    on_devices = jax.vmap(step(sharded), in_axes=(axes, 0, 0, 0, 0), out_axes=(0, axes), axis_name=AXIS)
+    on_devices = jax.vmap(step(sharded), in_axes=(axes, 0, 0, 0, 0, 0), out_axes=(0, axes), axis_name=AXIS)
     shard_reward, got = jax.jit(on_devices)(per_env(state, jp.zeros((SHARDS, BATCH // SHARDS))), *as_shards(data))
     flat = lambda x: x.reshape(-1)
     np.testing.assert_allclose(flat(shard_reward), reward, rtol=2e-5, atol=1e-6)
     assert_trees_close(per_env(got, None), per_env(expected, None))  # normalisers and both modules, the same on every device
-    assert_trees_close((flat(got.icm_return), flat(got.rem_return)), (expected.icm_return, expected.rem_return))
+    assert_trees_close((flat(got.icm_return), flat(got.rem_return), flat(got.ext_return)), (expected.icm_return, expected.rem_return, expected.ext_return))
 
 
 @pytest.mark.parametrize(

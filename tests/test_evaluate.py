@@ -16,13 +16,14 @@ def test_evaluate_writes_every_figure(tiny_run, tmp_path, capsys):
     result = evaluate.main([f"RUN={run_dir}", "ALGO=irm_td3", "ENV=empty", "EPISODES=24", f"OUT={tmp_path / 'eval.json'}"])
     saved = json.loads((tmp_path / "eval.json").read_text())
     assert (saved["checkpoint_step"], saved["env_steps"], saved["algo"], saved["env"]) == (2, 1600, "irm_td3", "empty")
-    assert saved["protocol"] == {"episodes": 24, "eval_seed": config.eval_seed, "max_steps": 60, "policy": "deterministic"}
+    assert saved["protocol"] == {"episodes": 24, "eval_seed": config.eval_seed, "max_steps": 60, "policy": "deterministic", "pairs": "all", "detour_ratio": 1.3}
     figures = saved["metrics"]
     for metric in METRICS:
         assert metric.key in figures and len(figures[f"{metric.key}_ci"]) == 2, metric.key
     assert figures["episodes"] == 24 == figures["successes"] + figures["collisions"] + figures["timeouts"]
     assert figures["spl_episodes"] == 24  # every pair of the empty arena has a path
-    assert saved["shortest_path"] == {"grid_resolution_m": 0.05, "clearance_m": pytest.approx(0.1905), "pairs_without_path": 0}
+    assert saved["shortest_path"] == {"grid_resolution_m": 0.05, "clearance_m": pytest.approx(0.1905), "pairs_without_path": 0, "detour_pairs": 0}
+    assert figures["detour"]["episodes"] == 0  # nothing to go round in the empty arena
     assert saved["config"]["algo"] == "irm_td3" and saved["versions"]["jax"] == jax.__version__ and saved["device"].startswith("cpu")
     printed = capsys.readouterr().out
     for text in ("checkpoint 2 (1,600 env steps); 24 episodes", "success rate (SR)", "timeouts (rate)", "SPL", "eval.json"):

@@ -72,7 +72,8 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     assert set(row["success_rate"]) == {"mean", "ci", "iqm", "iqm_ci", "seeds_defined"}
     assert all(summary["wall_s"][stage] > 0 for stage in ("compile", "train", "eval", "report"))
     markdown = (folder / "table1.md").read_text()
-    assert "SMOKE RUN" in markdown and "| td3 |" in markdown and "| SR (%) procedural_maze:test | CR (%) procedural_maze:test |" in markdown
+    assert "SMOKE RUN" in markdown and "| td3 (actor_lr=0.001) |" in markdown and "| SR (%) procedural_maze:test | CR (%) procedural_maze:test |" in markdown
+    assert "| detour SR (%) | detour timeouts | updates (k) | actor updates (k) |" in markdown and "first 100 goals" in markdown
     assert summary["trained_on"] == [records.device()] and f"trained on {records.device()}." in (folder / "table1.md").read_text()
     with open(folder / "table1.csv") as f:
         table = list(csv.DictReader(f))
@@ -86,6 +87,7 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     assert len(cell["episodes"]["outcome"]) == 2 and len(cell["episodes"]["outcome"][0]) == 12
     assert len(cell["curves"]["success_rate"]) == 2 and len(cell["curves"]["env_steps"]) == 1  # seeds x calls
     assert len(cell["traces"]) == 2 and len(cell["traces"][0]["position"]) == cell["traces"][0]["steps"] + 1
+    assert cell["updates_per_seed"][0] > 0 and len(cell["curves"]["goals"]) == 2 and len(cell["episodes"]["detour"]) == 12
     assert cell["config"]["actor_lr"] == 0.001 and cell["program"]["cells"] == ids
     (maze_test,) = cell["elsewhere"]["procedural_maze:test"][:1]
     assert maze_test["episodes"] == 12 == maze_test["successes"] + maze_test["collisions"] + maze_test["timeouts"]
@@ -101,7 +103,7 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     (folder / "table1.md").unlink()
     with pytest.raises(SystemExit) as exit_info:  # --report: the outputs again from the saved cells, the missing ones named
         sweep.main([a.replace("METHODS=td3", "METHODS=td3,ddpg") for a in args] + ["--report"])
-    assert exit_info.value.code == sweep.INCOMPLETE and "| td3 |" in (folder / "table1.md").read_text()
+    assert exit_info.value.code == sweep.INCOMPLETE and "| td3 (actor_lr=0.003) |" in (folder / "table1.md").read_text()
     assert "--report: 2 cells not trained yet: empty-dense-ddpg-actor_lr=0.001, empty-dense-ddpg-actor_lr=0.003" in capsys.readouterr().out
     assert {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()} == saved
 
@@ -133,11 +135,11 @@ def test_without_rliable_the_sweep_stops_before_training_and_says_why(tmp_path, 
 def test_the_next_program_compiles_while_one_trains(tmp_path, monkeypatch):
     compiled_once = {}  # method -> set once its program has compiled
 
-    def fake_compile(config, cells):
+    def fake_compile(config, cells, test_sets):
         compiled_once.setdefault(cells[0].method, threading.Event()).set()
         return f"program of {cells[0].method}"
 
-    def fake_run(config, cells, compiled, shortest_cache, label, progress=True):
+    def fake_run(config, cells, compiled, label, progress=True):
         assert compiled == f"program of {cells[0].method}"
         following = {"ddpg": "td3", "td3": "a3c"}.get(cells[0].method)
         if following:  # returns only once the following program has compiled meanwhile
@@ -148,3 +150,31 @@ def test_the_next_program_compiles_while_one_trains(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep, "run_program", fake_run)
     result = sweep.run(sweep.parse_args(["--quick", f"OUT={tmp_path}", "METHODS=ddpg,td3,a3c"]), progress=False)
     assert result["trained"] == ["static_maze-dense-ddpg", "static_maze-dense-td3", "static_maze-dense-a3c"]
+
+
+def reported_cell(method, values, seeds, success, detour_timeouts, goals_per_call=((0, 0),)):
+    per_seed = [{"success_rate": sr, "collision_rate": 0.0, "ass": 10.0, "cs": None, "timeouts": 5, "spl": 0.5,
+                 "detour": {"episodes": 20, "success_rate": 0.5, "timeouts": t}} for sr, t in zip(success, detour_timeouts)]
+    return {"method": method, "values": values, "seeds": seeds, "per_seed": per_seed,
+            "curves": {"env_steps": [1000 * (i + 1) for i in range(len(goals_per_call[0]))], "goals": [list(g) for g in goals_per_call]}}
+
+
+def test_paired_differences_and_exploration_against_a_hand_computation():
+    from experiments import sweep_report
+
+    reference = reported_cell("td3", {}, [0, 1, 2], [0.5, 0.6, 0.7], [10, 8, 6])
+    other = reported_cell("irm_td3", {}, [0, 1, 2], [0.6, 0.6, 0.9], [7, 8, 3], goals_per_call=((60, 30, 20), (0, 50, 50), (0, 0, 10)))
+    weighted = reported_cell("irm_td3", {"intrinsic_weight": "0"}, [0, 1, 2], [0.5, 0.6, 0.7], [10, 8, 6])
+    assert sweep_report.reference_cell([other, reference], "td3") is reference
+    assert sweep_report.reference_cell([other, weighted], "irm_td3:intrinsic_weight=0.0") is weighted  # values compare as numbers
+    assert sweep_report.reference_cell([other], "ddpg") is None
+    d = sweep_report.paired_differences(other, reference)
+    # differences 0.1, 0, 0.2: mean 0.1, sample sd 0.1, t(0.975, 2) = 4.302653
+    half = 4.302653 * 0.1 / 3**0.5
+    assert d["success_rate"]["mean"] == pytest.approx(0.1) and d["success_rate"]["ci"] == pytest.approx((0.1 - half, 0.1 + half), abs=1e-6)
+    assert d["detour_timeouts"]["mean"] == pytest.approx(-2.0) and d["success_rate"]["seeds"] == 3
+    assert (d["success_rate"]["cell_mean"], d["success_rate"]["reference_mean"]) == pytest.approx((0.7, 0.6))
+    # cumulative goals per call: seed 0 60, 90, 110; seed 1 0, 50, 100; seed 2 0, 0, 10 (never 100)
+    assert sweep_report.first_goals(other) == [3000.0, 3000.0, pytest.approx(float("nan"), nan_ok=True)]
+    e = sweep_report.exploration(other)
+    assert (e["seeds_with_goals"], e["seeds_reached"], e["first_goals_median"]) == (2, 3, 3000.0)

@@ -77,13 +77,25 @@ def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
     np.testing.assert_allclose(np.asarray(together.learner.actor_opt.hyperparams["learning_rate"]), [1e-3, 1e-3, 1e-2])
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "icm_td3", "a3c"])
-def test_every_algorithm_trains(algo):
-    trainer = train.make_train(train.make_config("test", **TINY, algo=algo))
+@pytest.mark.parametrize(
+    "algo, overrides",
+    [
+        ("ddpg", {}),
+        ("icm_td3", {}),
+        # the bonus's own value head, across episodes, recomputed at replay, its weight decaying
+        ("irm_td3", dict(intrinsic_value="separate", intrinsic_episodic=False, intrinsic_reward="recomputed",
+                         intrinsic_schedule="linear", intrinsic_decay_steps=1000)),
+        ("a3c", dict(a3c_minibatches=4)),
+    ],
+)
+def test_every_algorithm_trains(algo, overrides):
+    trainer = train.make_train(train.make_config("test", **TINY, algo=algo, **overrides))
     state, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(1))
     steps_per_call = trainer.config.num_envs * trainer.config.iterations_per_call * (trainer.config.a3c_n_steps if algo == "a3c" else 1)
     assert int(state.env_steps) == trainer.num_calls * steps_per_call
     assert float(jp.sum(metrics["count/updates"])) > 0 and float(jp.sum(metrics["count/episodes"])) > 0
+    if algo == "a3c":  # one gradient step per slice of the rollout
+        assert float(jp.sum(metrics["count/updates"])) == 4 * trainer.num_calls * trainer.config.iterations_per_call
     for key, value in metrics.items():
         assert np.isfinite(np.asarray(value)).all(), key
     assert train.find_nan(train.summarize_call(jax.tree.map(lambda x: x[-1], metrics)), state) is None
@@ -113,7 +125,8 @@ def random_policy_success():
         key = jax.random.fold_in(jax.random.PRNGKey(5), jp.sum(obs * 1e4).astype(jp.int32))
         return jax.random.uniform(key, obs.shape[:-1] + (2,), minval=-1.0, maxval=1.0)
 
-    episodes = jax.jit(lambda: run_episodes(trainer.env, random_policy, jax.random.PRNGKey(trainer.config.eval_seed), 200))()
+    keys = jax.random.split(jax.random.PRNGKey(trainer.config.eval_seed), 200)
+    episodes = jax.jit(lambda: run_episodes(trainer.env, random_policy, keys))()
     return summarize(jax.device_get(episodes))["success_rate"]
 
 
@@ -121,7 +134,7 @@ def random_policy_success():
 def test_short_training_beats_a_random_policy(algo, random_policy_success):
     trainer = train.make_train(train.make_config("test", **LEARN, algo=algo))
     state, _ = jax.jit(trainer.train)(jax.random.PRNGKey(0))
-    trained = summarize(jax.device_get(train.make_evaluate(trainer)(state)))
+    trained = summarize(jax.device_get(train.make_evaluate(trainer, train.make_test_set(trainer))(state)))
     assert trained["success_rate"] > random_policy_success + 0.15, (trained, random_policy_success)
 
 

@@ -27,6 +27,6 @@ def make_agent(name: str, config, env, axis_name: str | None = None):
     spec = ALGORITHMS[name]
     if isinstance(spec, a3c.A3CSpec):
         return a3c.A3CAgent(spec, config, env, axis_name)
-    if spec.learner.heads == 2:  # the TD3 family takes its delay from the config; DDPG has none
+    if config.policy_delay is not None:  # else the algorithm's own: 2 for the TD3 family, 1 for DDPG
         spec = spec._replace(learner=spec.learner._replace(policy_delay=config.policy_delay))
     return OffPolicyAgent(spec, config, env, axis_name)

@@ -3,8 +3,14 @@ the vmapped environments. A3C's asynchronous threads were a way to get many envi
 on CPUs; with N environments stepped together the update is the same, without staleness.
 
 One iteration: `a3c_n_steps` steps of all N environments with the Gaussian policy
-(tanh-squashed), n-step returns bootstrapped from V (also at timeouts), one Adam step on
-policy-gradient + value + entropy losses.
+(tanh-squashed), n-step returns bootstrapped from V (also at timeouts), and
+`a3c_minibatches` Adam steps on policy-gradient + value + entropy losses, each on the
+rollout of one slice of the environments (1: one step on the whole rollout, A2C).
+
+`a3c_normalize` (the default) puts the +-100 terminal rewards on a unit scale, as PPO
+implementations do: rewards are divided by the running std of each environment's
+discounted return (restarted at episode ends), so returns and values stay near unit size
+under the 0.5 gradient-norm clip, and advantages are standardised over each batch.
 
 Data-parallel (a mesh axis name): each of `config.devices` devices rolls out
 num_envs / devices environments and the gradients are averaged over the devices, which
@@ -22,9 +28,8 @@ from jax import numpy as jp
 
 from irm_nav import collectives
 from irm_nav.agents import losses
-from irm_nav.agents.common import Hyper, episode_metrics, marked
+from irm_nav.agents.common import Hyper, RunningMeanStd, adam, episode_metrics, marked
 from irm_nav.agents.networks import GaussianPolicy, Value
-from irm_nav.agents.td3 import adam
 from irm_nav.envs.wrappers import AutoReset
 
 
@@ -42,6 +47,8 @@ class A3CState:
     env_steps: jp.ndarray
     episode_return: jp.ndarray
     episode_intrinsic: jp.ndarray  # stays zero: A3C uses external reward only
+    return_rms: RunningMeanStd  # of the discounted return: the reward scale (a3c_normalize)
+    discounted_return: jp.ndarray  # (N,) of the running episodes
 
 
 class A3CAgent:
@@ -70,12 +77,16 @@ class A3CAgent:
             env_steps=jp.zeros((), jp.int32),
             episode_return=zeros,
             episode_intrinsic=zeros,
+            return_rms=RunningMeanStd.create(),
+            discounted_return=zeros,
         )
 
     def device_local(self, state: A3CState) -> A3CState:
         """True where each device holds its own leaves in data-parallel training: its
         environments and their episodes."""
-        return marked(state, False).replace(env_state=marked(state.env_state, True), episode_return=True, episode_intrinsic=True)
+        return marked(state, False).replace(
+            env_state=marked(state.env_state, True), episode_return=True, episode_intrinsic=True, discounted_return=True
+        )
 
     def policy(self, state: A3CState):
         """The deterministic policy tanh(mean), for evaluation: obs -> action."""
@@ -103,17 +114,29 @@ class A3CAgent:
             env_step, (state.env_state, state.episode_return, state.episode_intrinsic), keys
         )
         obs, u, reward, terminal, truncation, last_obs = rollout
+        return_rms, discounted_return = state.return_rms, state.discounted_return
+        if cfg.a3c_normalize:
+            reward, return_rms, discounted_return = scale_rewards(
+                reward, jp.maximum(terminal, truncation), return_rms, discounted_return, h.discount, self.axis_name
+            )
         value = lambda o: self.value_net.apply(state.params["value"], o)
         returns = losses.n_step_returns(reward, terminal, truncation, value(last_obs), value(env_state.obs), h.discount)
-        flat = lambda x: x.reshape(-1, *x.shape[2:])
-        (loss, parts), grads = jax.value_and_grad(losses.a2c_loss, has_aux=True)(
-            state.params, self.policy_net.apply, self.value_net.apply, flat(obs), flat(u), flat(returns), h.value_coef, h.entropy_coef
-        )
-        updates, opt = self._optimizer(h.a3c_lr).update(collectives.mean(grads, self.axis_name), state.opt, state.params)
-        params = optax.apply_updates(state.params, updates)
-        metrics = collectives.total({k: jp.sum(v) for k, v in step_metrics.items()}, self.axis_name)
-        metrics.update(collectives.mean({f"update/{k}": v for k, v in {**parts, "loss/a3c": loss}.items()}, self.axis_name))
-        metrics.update({"count/updates": jp.ones(()), "count/update_iterations": jp.ones(())})
+        k = cfg.a3c_minibatches
+        # (T, N, ...) -> (k, T * N / k, ...): slice k holds all T steps of its N / k environments
+        slices = lambda x: jp.swapaxes(x, 0, 1).reshape(k, -1, *x.shape[2:])
+
+        def gradient_step(carry, batch):
+            params, opt = carry
+            (loss, parts), grads = jax.value_and_grad(losses.a2c_loss, has_aux=True)(
+                params, self.policy_net.apply, self.value_net.apply, *batch, h.value_coef, h.entropy_coef, cfg.a3c_normalize, self.axis_name
+            )
+            updates, opt = self._optimizer(h.a3c_lr).update(collectives.mean(grads, self.axis_name), opt, params)
+            return (optax.apply_updates(params, updates), opt), {**parts, "loss/a3c": loss}
+
+        (params, opt), parts = jax.lax.scan(gradient_step, (state.params, state.opt), (slices(obs), slices(u), slices(returns)))
+        metrics = collectives.total({name: jp.sum(v) for name, v in step_metrics.items()}, self.axis_name)
+        metrics.update(collectives.mean({f"update/{name}": jp.mean(v) for name, v in parts.items()}, self.axis_name))
+        metrics.update({"count/updates": jp.asarray(k, jp.float32), "count/update_iterations": jp.ones(())})
         new_state = state.replace(
             env_state=env_state,
             params=params,
@@ -122,5 +145,22 @@ class A3CAgent:
             env_steps=state.env_steps + cfg.a3c_n_steps * cfg.num_envs,  # all devices' environments
             episode_return=episode_return,
             episode_intrinsic=episode_intrinsic,
+            return_rms=return_rms,
+            discounted_return=discounted_return,
         )
         return new_state, metrics
+
+
+def scale_rewards(reward, done, rms: RunningMeanStd, discounted_return, gamma, axis_name: str | None = None):
+    """Rewards (T, N) divided by the running std of each environment's discounted return
+    R_t = gamma * R_{t-1} + r_t (restarted after an episode's last step), with the statistics
+    updated by this rollout's R first. Returns (scaled rewards, statistics, R after the rollout)."""
+
+    def accumulate(ret, x):
+        r, d = x
+        ret = ret * gamma + r
+        return ret * (1.0 - d), ret
+
+    discounted_return, seen = jax.lax.scan(accumulate, discounted_return, (reward, done))
+    rms = rms.update(seen, axis_name)
+    return reward / jp.sqrt(rms.var + 1e-8), rms, discounted_return

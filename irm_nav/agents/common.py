@@ -1,13 +1,18 @@
-"""Pieces every agent shares: traced hyperparameters, exploration schedule, episode metrics."""
+"""Pieces every agent shares: traced hyperparameters, Adam with a traced learning rate,
+running statistics, the exploration schedule, episode metrics."""
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
 import jax
+import optax
 from jax import numpy as jp
 
+from irm_nav import collectives
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
+
+OBS_CLIP = 5.0  # normalised observations are clipped to +-OBS_CLIP (as RND does)
 
 
 class Hyper(NamedTuple):
@@ -32,6 +37,38 @@ class Hyper(NamedTuple):
     value_coef: jp.ndarray
 
 
+def adam(lr) -> optax.GradientTransformation:
+    """Adam whose learning rate lives in its state, so it can be traced and vmapped."""
+    return optax.inject_hyperparams(optax.adam)(learning_rate=lr)
+
+
+class RunningMeanStd(NamedTuple):
+    """Mean and variance over everything seen so far (parallel Welford updates)."""
+
+    mean: jp.ndarray
+    var: jp.ndarray
+    count: jp.ndarray
+
+    @classmethod
+    def create(cls, shape=()) -> "RunningMeanStd":
+        return cls(jp.zeros(shape), jp.ones(shape), jp.full((), 1e-4))
+
+    def update(self, batch: jp.ndarray, axis_name: str | None = None) -> "RunningMeanStd":
+        """Adds `batch`; with an axis name, the batches of all devices (of equal size)."""
+        batch = batch.reshape(-1, *self.mean.shape)
+        b_mean = collectives.mean(jp.mean(batch, axis=0), axis_name)
+        b_var = collectives.mean(jp.mean(jp.square(batch - b_mean), axis=0), axis_name)
+        b_count = collectives.total(batch.shape[0], axis_name)
+        total = self.count + b_count
+        delta = b_mean - self.mean
+        mean = self.mean + delta * b_count / total
+        m2 = self.var * self.count + b_var * b_count + jp.square(delta) * self.count * b_count / total
+        return RunningMeanStd(mean, m2 / total, total)
+
+    def normalize(self, x: jp.ndarray, clip: float = OBS_CLIP) -> jp.ndarray:
+        return jp.clip((x - self.mean) / jp.sqrt(self.var + 1e-8), -clip, clip)
+
+
 def linear_schedule(start, end, step, decay_steps: int):
     """From `start` at step 0 to `end` at `decay_steps`, constant after."""
     fraction = jp.minimum(step.astype(jp.float32) / max(decay_steps, 1), 1.0)
@@ -40,6 +77,7 @@ def linear_schedule(start, end, step, decay_steps: int):
 
 def episode_metrics(env_state, reward, intrinsic, episode_return, episode_intrinsic):
     """Accumulates per-environment episode returns and reports the episodes that just ended.
+    `intrinsic` is the weighted bonus the critic learns from (0 for agents without one).
 
     Returns (episode_return, episode_intrinsic, metrics); `count/` and `sum/` metrics are
     added up over a logging interval, the rest averaged."""
@@ -58,6 +96,7 @@ def episode_metrics(env_state, reward, intrinsic, episode_return, episode_intrin
         "sum/episode_intrinsic": ended(episode_intrinsic),
         "sum/episode_length": ended(env_state.info["step_count"]),
         "sum/reward_external": jp.sum(reward),
+        "sum/reward_external_abs": jp.sum(jp.abs(reward)),
         "sum/reward_intrinsic": jp.sum(intrinsic),
     }
     keep = 1.0 - done

@@ -1,26 +1,41 @@
-"""Intrinsic reward mechanism (IRM): ICM, REM and their combination.
+"""Intrinsic reward mechanism (IRM): ICM, REM, their combination, and the bonus's scale.
 
 - ICM (intrinsic curiosity module): encoder phi, inverse model (phi(s), phi(s')) -> a,
   forward model (phi(s), a) -> phi(s'); reward eta * 0.5 * ||f(phi(s), a) - phi(s')||^2.
 - REM (randomness enhanced module, like RND): a fixed random target network and a trained
   predictor on the normalised next observation; reward = their mean squared disagreement.
-- Observations are normalised by running mean / std and clipped to [-5, 5] for both
-  modules; each module's reward is divided by a running std of its discounted intrinsic
-  return (as in RND), so the two signals live on the same scale.
-- IRM, the paper's third signal derived from the first two. We use
+- Inputs. Observations are normalised by running mean / std and clipped to [-5, 5]; the
+  modules read the features `IntrinsicConfig.inputs` lists. The observation ends with the
+  previous command, which in s' IS the action a: with it, ICM's inverse model reads a off
+  s' and its encoder learns nothing about what the robot controls, and REM's novelty
+  becomes novelty of actions. So by default (`intrinsic_inputs=no_command`) both modules
+  leave those slots out.
+- Normalisation. Each module's raw reward is divided by the running std of its own
+  discounted intrinsic return (as in RND), so the two signals share a unit scale; the
+  combination is
 
-      r_irm = (r_icm + r_rem + sqrt(r_icm * r_rem)) / 3
+      r_hat = (r_icm + r_rem + sqrt(r_icm * r_rem)) / 3
 
-  on the normalised signals: the geometric mean is large only where BOTH modules find the
-  experience new (an unpredictable transition in a rarely seen state), which is the region
-  an agent stuck in a local optimum of a maze most needs to leave; it has the same units
-  as its inputs, so the average keeps r_irm on the scale of one signal and the weight
-  `intrinsic_weight` means the same for `icm_td3` and `irm_td3`. The paper does not give
-  its formula in a form we could copy; this is our choice, stated here.
+  (the geometric mean is large only where BOTH modules find the experience new; the
+  average keeps r_hat on one signal's scale, so the weight means the same for `icm_td3`
+  and `irm_td3`). The paper does not give its formula in a form we could copy; this is our
+  choice, stated here.
+- Scale (`IntrinsicConfig.scale`). With "extrinsic" (the default) the bonus is
+  r_hat * sigma_ext, sigma_ext the running std of the discounted EXTERNAL return (same
+  discount, per environment, restarted at episode ends): the bonus's discounted return then
+  has about sigma_ext's spread, and `intrinsic_weight` w sets the ratio of the two. The
+  critic learns from r_ext + w * bonus, so w = 0.1 means "a tenth of the task reward's
+  scale", whatever the reward's units (+-100 terminals, dense or sparse). With "none" the
+  bonus is r_hat itself, about 1 % of the +-100 task reward: the literal r_ext + w * r_int.
+  The external reward itself is never rescaled, so methods without the bonus train exactly
+  as before.
+- Episodic or not (`IntrinsicConfig.episodic`). Episodic: the module returns restart at
+  every episode end, and the agent's targets cut the bonus at terminals like the external
+  reward (the paper's "intrinsic rewards stop accumulating at episode end"). Non-episodic
+  (RND's choice): the returns run on across episodes, and the agent learns the bonus with
+  its own value head that bootstraps across episode ends (see td3.py).
 - Data-parallel training (a mesh axis name): statistics and gradients are averaged over
   the devices, so the normalisers and both modules stay equal on every device.
-- Episodic: the discounted intrinsic return restarts at every episode end, and in the
-  agents' targets intrinsic reward is cut at terminals like the external one.
 """
 
 from __future__ import annotations
@@ -35,37 +50,8 @@ from jax import numpy as jp
 
 from irm_nav import collectives
 from irm_nav.agents import losses
+from irm_nav.agents.common import RunningMeanStd, adam
 from irm_nav.agents.networks import MLP
-
-OBS_CLIP = 5.0
-
-
-class RunningMeanStd(NamedTuple):
-    """Mean and variance over everything seen so far (parallel Welford updates)."""
-
-    mean: jp.ndarray
-    var: jp.ndarray
-    count: jp.ndarray
-
-    @classmethod
-    def create(cls, shape=()) -> "RunningMeanStd":
-        return cls(jp.zeros(shape), jp.ones(shape), jp.full((), 1e-4))
-
-    def update(self, batch: jp.ndarray, axis_name: str | None = None) -> "RunningMeanStd":
-        """Adds `batch`; with an axis name, the batches of all devices (of equal size)."""
-        batch = batch.reshape(-1, *self.mean.shape)
-        b_mean = collectives.mean(jp.mean(batch, axis=0), axis_name)
-        b_var = collectives.mean(jp.mean(jp.square(batch - b_mean), axis=0), axis_name)
-        b_count = collectives.total(batch.shape[0], axis_name)
-        total = self.count + b_count
-        delta = b_mean - self.mean
-        mean = self.mean + delta * b_count / total
-        m2 = self.var * self.count + b_var * b_count + jp.square(delta) * self.count * b_count / total
-        return RunningMeanStd(mean, m2 / total, total)
-
-    def normalize(self, x: jp.ndarray, clip: float = OBS_CLIP) -> jp.ndarray:
-        return jp.clip((x - self.mean) / jp.sqrt(self.var + 1e-8), -clip, clip)
-
 
 class ICM(nn.Module):
     hidden: Sequence[int]
@@ -91,6 +77,9 @@ class IntrinsicConfig(NamedTuple):
     use_rem: bool
     hidden: tuple[int, ...] = (256, 256)
     features: int = 64
+    inputs: tuple[int, ...] | None = None  # observation features the modules read; None: all
+    episodic: bool = True  # module returns restart at episode ends
+    scale: str = "extrinsic"  # "extrinsic": bonus in units of the external return's std; "none": r_hat
 
 
 @struct.dataclass
@@ -103,8 +92,10 @@ class IntrinsicState:
     obs_rms: RunningMeanStd
     icm_return_rms: RunningMeanStd
     rem_return_rms: RunningMeanStd
+    ext_return_rms: RunningMeanStd  # of the discounted external return: the bonus's scale
     icm_return: jp.ndarray  # (num_envs,) discounted intrinsic return of the running episode
     rem_return: jp.ndarray
+    ext_return: jp.ndarray  # (num_envs,) discounted external return of the running episode
 
 
 class IntrinsicHyper(NamedTuple):
@@ -113,7 +104,7 @@ class IntrinsicHyper(NamedTuple):
     lr: jp.ndarray
     beta: jp.ndarray  # ICM loss weight of the forward model
     eta: jp.ndarray  # ICM reward scale
-    gamma: jp.ndarray  # discount of the intrinsic return used for its running std
+    gamma: jp.ndarray  # discount of the returns whose running stds scale the rewards
 
 
 class Intrinsic:
@@ -122,20 +113,20 @@ class Intrinsic:
     def __init__(self, config: IntrinsicConfig, obs_size: int, action_size: int, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
         self.obs_size, self.action_size = obs_size, action_size
+        self.inputs = None if config.inputs is None else jp.asarray(config.inputs, jp.int32)
+        self.input_size = obs_size if config.inputs is None else len(config.inputs)
         self.icm = ICM(config.hidden, config.features, action_size)
         # predictor and target share one architecture; only their (random) initial params differ
         self.rem = MLP((*config.hidden, config.features))
 
-    def _optimizer(self, lr):
-        return optax.inject_hyperparams(optax.adam)(learning_rate=lr)
-
     def init(self, key: jax.Array, num_envs: int, hyper: IntrinsicHyper) -> IntrinsicState:
         k_icm, k_rem, k_target = jax.random.split(key, 3)
-        obs = jp.zeros((1, self.obs_size))
-        icm_params = self.icm.init(k_icm, obs, jp.zeros((1, self.action_size)), obs)
-        rem_params = self.rem.init(k_rem, obs)
-        rem_target = self.rem.init(k_target, obs)
-        opt = self._optimizer(hyper.lr)
+        x = jp.zeros((1, self.input_size))
+        icm_params = self.icm.init(k_icm, x, jp.zeros((1, self.action_size)), x)
+        rem_params = self.rem.init(k_rem, x)
+        rem_target = self.rem.init(k_target, x)
+        opt = adam(hyper.lr)
+        zeros = jp.zeros(num_envs)
         return IntrinsicState(
             icm_params=icm_params,
             icm_opt=opt.init(icm_params),
@@ -145,42 +136,72 @@ class Intrinsic:
             obs_rms=RunningMeanStd.create((self.obs_size,)),
             icm_return_rms=RunningMeanStd.create(),
             rem_return_rms=RunningMeanStd.create(),
-            icm_return=jp.zeros(num_envs),
-            rem_return=jp.zeros(num_envs),
+            ext_return_rms=RunningMeanStd.create(),
+            icm_return=zeros,
+            rem_return=zeros,
+            ext_return=zeros,
         )
+
+    def _inputs(self, state: IntrinsicState, obs: jp.ndarray) -> jp.ndarray:
+        """What the modules read of observations: normalised, clipped, the `inputs` features."""
+        x = state.obs_rms.normalize(obs)
+        return x if self.inputs is None else x[..., self.inputs]
 
     def raw_rewards(self, state: IntrinsicState, obs, action, next_obs, eta) -> tuple[jp.ndarray, jp.ndarray]:
         """Unnormalised (ICM, REM) rewards of transitions; zeros for a module not in use."""
-        norm_obs, norm_next = state.obs_rms.normalize(obs), state.obs_rms.normalize(next_obs)
+        x, x_next = self._inputs(state, obs), self._inputs(state, next_obs)
         zero = jp.zeros(obs.shape[:-1])
         icm = rem = zero
         if self.config.use_icm:
-            phi_next, phi_next_pred, _ = self.icm.apply(state.icm_params, norm_obs, action, norm_next)
+            phi_next, phi_next_pred, _ = self.icm.apply(state.icm_params, x, action, x_next)
             icm = eta * 0.5 * jp.sum(jp.square(phi_next_pred - phi_next), axis=-1)
         if self.config.use_rem:
-            rem = losses.rem_error(state.rem_params, state.rem_target, self.rem.apply, norm_next)
+            rem = losses.rem_error(state.rem_params, state.rem_target, self.rem.apply, x_next)
         return icm, rem
 
-    def collect(self, state: IntrinsicState, obs, action, next_obs, done, hyper: IntrinsicHyper):
-        """Intrinsic rewards (num_envs,) of the transitions just collected, normalised by the
-        running std of each module's episodic intrinsic return; updates the statistics."""
+    def scale(self, state: IntrinsicState) -> jp.ndarray:
+        """What one unit of r_hat is worth in the bonus: the external return's running std, or 1."""
+        return jp.sqrt(state.ext_return_rms.var + 1e-8) if self.config.scale == "extrinsic" else jp.ones(())
+
+    def bonus(self, state: IntrinsicState, obs, action, next_obs, eta) -> jp.ndarray:
+        """The bonus of transitions under the current modules and statistics (no update):
+        what `collect` would give them now. For rewards recomputed when a batch is replayed."""
+        icm, rem = self.raw_rewards(state, obs, action, next_obs, eta)
+        icm_hat, rem_hat = icm / jp.sqrt(state.icm_return_rms.var + 1e-8), rem / jp.sqrt(state.rem_return_rms.var + 1e-8)
+        return self.scale(state) * self.combine(icm_hat, rem_hat)
+
+    def collect(self, state: IntrinsicState, obs, action, next_obs, done, reward_ext, hyper: IntrinsicHyper):
+        """Bonuses (num_envs,) of the transitions just collected (unweighted: the agent applies
+        `intrinsic_weight`); updates the running statistics with them."""
         icm, rem = self.raw_rewards(state, obs, action, next_obs, hyper.eta)
         icm_return = state.icm_return * hyper.gamma + icm
         rem_return = state.rem_return * hyper.gamma + rem
+        ext_return = state.ext_return * hyper.gamma + reward_ext
         icm_rms = state.icm_return_rms.update(icm_return, self.axis_name)
         rem_rms = state.rem_return_rms.update(rem_return, self.axis_name)
+        ext_rms = state.ext_return_rms.update(ext_return, self.axis_name)
         icm_hat = icm / jp.sqrt(icm_rms.var + 1e-8)
         rem_hat = rem / jp.sqrt(rem_rms.var + 1e-8)
-        reward = self.combine(icm_hat, rem_hat)
-        alive = 1.0 - done  # the intrinsic return stops accumulating at the episode's end
+        alive = 1.0 - done
+        intrinsic_alive = alive if self.config.episodic else jp.ones_like(alive)
         state = state.replace(
             obs_rms=state.obs_rms.update(next_obs, self.axis_name),
             icm_return_rms=icm_rms,
             rem_return_rms=rem_rms,
-            icm_return=icm_return * alive,
-            rem_return=rem_return * alive,
+            ext_return_rms=ext_rms,
+            icm_return=icm_return * intrinsic_alive,
+            rem_return=rem_return * intrinsic_alive,
+            ext_return=ext_return * alive,  # the task's return is episodic whatever the bonus's is
         )
-        return reward, state, {"intrinsic/icm": jp.mean(icm_hat), "intrinsic/rem": jp.mean(rem_hat)}
+        scale = self.scale(state)
+        metrics = {
+            "intrinsic/icm_raw": jp.mean(icm),
+            "intrinsic/rem_raw": jp.mean(rem),
+            "intrinsic/icm": jp.mean(icm_hat),
+            "intrinsic/rem": jp.mean(rem_hat),
+            "intrinsic/scale": scale,
+        }
+        return scale * self.combine(icm_hat, rem_hat), state, metrics
 
     def combine(self, icm_hat, rem_hat):
         if self.config.use_icm and self.config.use_rem:
@@ -189,18 +210,18 @@ class Intrinsic:
 
     def update(self, state: IntrinsicState, obs, action, next_obs, hyper: IntrinsicHyper):
         """One Adam step of each module in use on a replay batch."""
-        norm_obs, norm_next = state.obs_rms.normalize(obs), state.obs_rms.normalize(next_obs)
-        opt = self._optimizer(hyper.lr)
+        x, x_next = self._inputs(state, obs), self._inputs(state, next_obs)
+        opt = adam(hyper.lr)
         metrics = {}
         if self.config.use_icm:
             (loss, parts), grads = jax.value_and_grad(losses.icm_loss, has_aux=True)(
-                state.icm_params, self.icm.apply, norm_obs, action, norm_next, hyper.beta
+                state.icm_params, self.icm.apply, x, action, x_next, hyper.beta
             )
             updates, icm_opt = opt.update(collectives.mean(grads, self.axis_name), state.icm_opt)
             state = state.replace(icm_params=optax.apply_updates(state.icm_params, updates), icm_opt=icm_opt)
             metrics.update({"loss/icm": loss, **parts})
         if self.config.use_rem:
-            loss, grads = jax.value_and_grad(losses.rem_loss)(state.rem_params, state.rem_target, self.rem.apply, norm_next)
+            loss, grads = jax.value_and_grad(losses.rem_loss)(state.rem_params, state.rem_target, self.rem.apply, x_next)
             updates, rem_opt = opt.update(collectives.mean(grads, self.axis_name), state.rem_opt)
             state = state.replace(rem_params=optax.apply_updates(state.rem_params, updates), rem_opt=rem_opt)
             metrics["loss/rem"] = loss

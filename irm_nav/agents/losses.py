@@ -10,6 +10,8 @@ from typing import Callable
 import jax
 from jax import numpy as jp
 
+from irm_nav import collectives
+
 Apply = Callable  # a flax `module.apply`
 
 
@@ -25,29 +27,38 @@ def td3_target(
     policy_noise: jp.ndarray,
     noise_clip: jp.ndarray,
     key: jax.Array,
+    output: int | None = None,
 ) -> jp.ndarray:
     """Clipped double-Q target with target-policy smoothing:
     y = r + discount * (1 - terminal) * min_i Q'_i(s', clip(pi'(s') + clip(eps, -c, c), -1, 1)).
 
     `terminal` is 1 only for true episode ends (goal, collision): timeouts bootstrap.
     `discount` may be per sample (discount**n for n-step transitions). With one critic head
-    and zero noise this is DDPG's target."""
+    and zero noise this is DDPG's target. `output` picks one output of a critic with several
+    (the external or the intrinsic value); the min over heads is taken per output."""
     next_action = actor_apply(target_actor, next_obs)
     eps = jp.clip(policy_noise * jax.random.normal(key, next_action.shape), -noise_clip, noise_clip)
     next_action = jp.clip(next_action + eps, -1.0, 1.0)
     q_next = jp.min(critic_apply(target_critic, next_obs, next_action), axis=0)
+    if output is not None:
+        q_next = q_next[..., output]
     return reward + discount * (1.0 - terminal) * q_next
 
 
 def critic_loss(critic_params, critic_apply: Apply, obs, action, target) -> tuple[jp.ndarray, jp.ndarray]:
-    """Sum over critic heads of the mean squared TD error; also returns the Q values."""
-    q = critic_apply(critic_params, obs, action)  # (heads, B)
-    return jp.sum(jp.mean(jp.square(q - jax.lax.stop_gradient(target)), axis=-1)), q
+    """Sum over critic heads (and outputs) of the mean squared TD error; also returns the Q
+    values. `target` is (B,) or, for a critic with several outputs, (B, outputs)."""
+    q = critic_apply(critic_params, obs, action)  # (heads, B) or (heads, B, outputs)
+    return jp.sum(jp.mean(jp.square(q - jax.lax.stop_gradient(target)), axis=1)), q
 
 
-def actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Apply, obs) -> jp.ndarray:
-    """Deterministic policy gradient through the first critic head: -mean Q_1(s, pi(s))."""
-    return -jp.mean(critic_apply(critic_params, obs, actor_apply(actor_params, obs))[0])
+def actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Apply, obs, intrinsic_weight=None) -> jp.ndarray:
+    """Deterministic policy gradient through the first critic head: -mean Q_1(s, pi(s)); with
+    an intrinsic value output, -mean (Q_1,ext + intrinsic_weight * Q_1,int)."""
+    q = critic_apply(critic_params, obs, actor_apply(actor_params, obs))[0]
+    if intrinsic_weight is not None:
+        q = q[..., 0] + intrinsic_weight * q[..., 1]
+    return -jp.mean(q)
 
 
 def polyak(target, online, tau):
@@ -84,14 +95,20 @@ def gaussian_log_prob(mean, log_std, x) -> jp.ndarray:
     return jp.sum(-0.5 * jp.square(z) - log_std - 0.5 * jp.log(2.0 * jp.pi), axis=-1)
 
 
-def a2c_loss(params, policy_apply: Apply, value_apply: Apply, obs, pre_tanh_action, returns, value_coef, entropy_coef):
+def a2c_loss(params, policy_apply: Apply, value_apply: Apply, obs, pre_tanh_action, returns, value_coef, entropy_coef,
+             normalize_advantage: bool = False, axis_name: str | None = None):
     """Advantage actor-critic: -log pi(u) * A + value_coef * (R - V)^2 - entropy_coef * H.
 
     `pre_tanh_action` is the Gaussian sample u with action tanh(u); the tanh's Jacobian does
-    not depend on the params, so log N(u) carries the whole policy gradient."""
+    not depend on the params, so log N(u) carries the whole policy gradient. With
+    `normalize_advantage` A is standardised over the batch (all devices' with an axis name)."""
     mean, log_std = policy_apply(params["policy"], obs)
     value = value_apply(params["value"], obs)
     advantage = jax.lax.stop_gradient(returns - value)
+    if normalize_advantage:
+        centre = collectives.mean(jp.mean(advantage), axis_name)
+        spread = jp.sqrt(collectives.mean(jp.mean(jp.square(advantage - centre)), axis_name) + 1e-8)
+        advantage = (advantage - centre) / spread
     log_prob = gaussian_log_prob(mean, log_std, pre_tanh_action)
     entropy = jp.sum(log_std + 0.5 * jp.log(2.0 * jp.pi * jp.e), axis=-1)
     policy = -jp.mean(log_prob * advantage)

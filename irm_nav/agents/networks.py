@@ -37,7 +37,9 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """(obs, action) -> one Q value per head; `heads` = 2 for TD3's twin critics.
+    """(obs, action) -> Q values, (heads, ...) or, with `outputs` > 1, (heads, ..., outputs):
+    `heads` = 2 for TD3's twin critics; a second output is the value of the intrinsic
+    bonus (an agent with its own value head for it), on the same torso.
 
     The action enters at the input with the observation, so every layer's weights get a
     gradient (the lineage's critic multiplied by `.weight.data`, so two of its layers never
@@ -45,12 +47,14 @@ class Critic(nn.Module):
 
     hidden: Sequence[int]
     heads: int = 2
+    outputs: int = 1
 
     @nn.compact
     def __call__(self, obs, action):
         x = jp.concatenate([obs, action], axis=-1)
-        q = [MLP((*self.hidden, 1), name=f"q{i}")(x)[..., 0] for i in range(self.heads)]
-        return jp.stack(q, axis=0)  # (heads, ...)
+        q = [MLP((*self.hidden, self.outputs), name=f"q{i}")(x) for i in range(self.heads)]
+        q = jp.stack(q, axis=0)  # (heads, ..., outputs)
+        return q[..., 0] if self.outputs == 1 else q
 
 
 class GaussianPolicy(nn.Module):

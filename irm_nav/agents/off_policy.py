@@ -2,10 +2,18 @@
 
 One iteration, all inside jit:
   act in all N environments (policy + decaying Gaussian noise; uniform before
-  `learning_starts`) -> step them (auto-reset) -> intrinsic rewards of the N transitions
+  `learning_starts`) -> step them (auto-reset) -> intrinsic bonuses of the N transitions
   -> fold the last `n_step` steps of each environment into one n-step transition and add
   the N of them to the replay buffer -> `updates_per_step` gradient updates of TD3 (and of
   ICM / REM, on single steps) on batches of `batch_size`, sampled at once and scanned.
+
+The bonus in the critic's targets (agents with ICM / REM; `agents/intrinsic.py` defines it):
+  weight w(t) = intrinsic_weight, constant or decaying linearly to 0 over
+  `intrinsic_decay_steps` env steps (`intrinsic_schedule`), applied when a batch is used;
+  intrinsic_value=shared: one critic learns r_ext + w(t) * bonus (n-step sums, episodic);
+  intrinsic_value=separate: a second critic output learns the bonus (td3.py);
+  intrinsic_reward=stored: the bonus as computed at collection; recomputed: from the
+  current modules and statistics for each replayed batch (one-step bonuses only).
 
 Data-parallel (built with a mesh axis name by `irm_nav.distributed`): each of
 `config.devices` devices steps num_envs / devices environments into its own replay shard
@@ -52,8 +60,9 @@ class OffPolicyState:
     episode_intrinsic: jp.ndarray  # (N,)
 
 
-def learner_hyper(h: Hyper) -> LearnerHyper:
-    return LearnerHyper(h.actor_lr, h.critic_lr, h.tau, h.policy_noise, h.noise_clip, h.intrinsic_weight)
+def learner_hyper(h: Hyper, intrinsic_weight=None) -> LearnerHyper:
+    weight = h.intrinsic_weight if intrinsic_weight is None else intrinsic_weight
+    return LearnerHyper(h.actor_lr, h.critic_lr, h.tau, h.policy_noise, h.noise_clip, weight, h.intrinsic_gamma)
 
 
 def intrinsic_hyper(h: Hyper) -> IntrinsicHyper:
@@ -62,23 +71,37 @@ def intrinsic_hyper(h: Hyper) -> IntrinsicHyper:
 
 class OffPolicyAgent:
     def __init__(self, spec: OffPolicySpec, config, env, axis_name: str | None = None):
-        self.spec, self.config, self.axis_name = spec, config, axis_name
+        self.config, self.axis_name = config, axis_name
         self.env = AutoReset(env)
         shards = config.devices if axis_name else 1
         self.num_envs, self.batch_size = config.num_envs // shards, config.batch_size // shards  # this device's
         obs_size, action_size = env.observation_size, env.action_size
+        uses_intrinsic = spec.use_icm or spec.use_rem
+        head = uses_intrinsic and config.intrinsic_value == "separate"
+        self.recompute = uses_intrinsic and config.intrinsic_reward == "recomputed"
+        self.spec = spec = spec._replace(learner=spec.learner._replace(intrinsic_head=head))
         self.learner = TD3(spec.learner, tuple(config.hidden), obs_size, action_size, axis_name)
         self.intrinsic = None
-        if spec.use_icm or spec.use_rem:
+        if uses_intrinsic:
+            # the previous command's slots hold, in s', the action itself (intrinsic.py)
+            echo = set(getattr(env, "command_slots", ())) if config.intrinsic_inputs == "no_command" else set()
+            inputs = None if not echo else tuple(i for i in range(obs_size) if i not in echo)
             self.intrinsic = Intrinsic(
-                IntrinsicConfig(spec.use_icm, spec.use_rem, tuple(config.intrinsic_hidden), config.intrinsic_features),
+                IntrinsicConfig(spec.use_icm, spec.use_rem, tuple(config.intrinsic_hidden), config.intrinsic_features, inputs,
+                                config.intrinsic_episodic, config.intrinsic_scale),
                 obs_size,
                 action_size,
                 axis_name,
             )
         sample = config.updates_per_step * self.batch_size
         self.buffer = make_buffer(config.buffer_size // shards, sample, min_size=self.batch_size)
-        self._example = example_transition(obs_size, action_size)
+        self._example = example_transition(obs_size, action_size, step_fields=head, continued=head and not config.intrinsic_episodic)
+
+    def intrinsic_weight(self, h: Hyper, env_steps: jp.ndarray) -> jp.ndarray:
+        """w(t): `intrinsic_weight`, constant or decaying linearly to 0 (`intrinsic_schedule`)."""
+        if self.config.intrinsic_schedule == "linear":
+            return linear_schedule(h.intrinsic_weight, jp.zeros_like(h.intrinsic_weight), env_steps, self.config.intrinsic_decay_steps)
+        return h.intrinsic_weight
 
     def init(self, key: jax.Array, hyper: Hyper) -> OffPolicyState:
         k_env, k_learner, k_intrinsic, k_next = jax.random.split(key, 4)
@@ -115,7 +138,7 @@ class OffPolicyAgent:
             episode_intrinsic=True,
         )
         if state.intrinsic is not None:
-            local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True))
+            local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True, ext_return=True))
         return local
 
     def policy(self, state: OffPolicyState):
@@ -138,11 +161,19 @@ class OffPolicyAgent:
         terminal = done * (1.0 - env_state.info["truncation"])
 
         intrinsic, metrics = state.intrinsic, {}
-        reward_int = jp.zeros(self.num_envs)
+        bonus = weighted = jp.zeros(self.num_envs)
         if self.intrinsic is not None:
-            reward_int, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, intrinsic_hyper(h))
+            bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, intrinsic_hyper(h))
+            weight = self.intrinsic_weight(h, state.env_steps)
+            weighted = weight * bonus
+            metrics["intrinsic/weight"] = weight
         discount = jp.full(self.num_envs, h.discount)
-        single = Transition(obs, action, env_state.reward, reward_int, next_obs, terminal, discount, next_obs)
+        extra = {}
+        if self._example.step_intrinsic is not None:
+            extra = dict(step_intrinsic=bonus, step_terminal=terminal)
+            if self._example.continued_obs is not None:
+                extra["continued_obs"] = env_state.obs  # after an episode's end, the next one's first
+        single = Transition(obs, action, env_state.reward, bonus, next_obs, terminal, discount, next_obs, **extra)
         push = lambda w, x: jp.concatenate([w[1:], x[None]], axis=0)
         window = jax.tree.map(push, state.window, single)
         window_done = push(state.window_done, done)
@@ -155,11 +186,11 @@ class OffPolicyAgent:
 
         learner, intrinsic, update_metrics = jax.lax.cond(
             (env_steps >= cfg.learning_starts) & collectives.every(self.buffer.can_sample(buffer), self.axis_name),  # holds a batch
-            lambda: self._updates(state.learner, intrinsic, buffer, h, k_sample, k_update),
-            lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h)),
+            lambda: self._updates(state.learner, intrinsic, buffer, h, env_steps, k_sample, k_update),
+            lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h, env_steps)),
         )
         episode_return, episode_intrinsic, episode = episode_metrics(
-            env_state, env_state.reward, reward_int, state.episode_return, state.episode_intrinsic
+            env_state, env_state.reward, weighted, state.episode_return, state.episode_intrinsic
         )
         metrics = {
             **collectives.mean(metrics, self.axis_name),
@@ -181,16 +212,17 @@ class OffPolicyAgent:
         )
         return new_state, metrics
 
-    def _updates(self, learner, intrinsic, buffer, h: Hyper, k_sample, k_update):
+    def _updates(self, learner, intrinsic, buffer, h: Hyper, env_steps, k_sample, k_update):
         """`updates_per_step` updates on batches sampled together and scanned over."""
         cfg = self.config
         sample = self.buffer.sample(buffer, k_sample).experience
         batches = jax.tree.map(lambda x: x.reshape(cfg.updates_per_step, self.batch_size, *x.shape[1:]), sample)
+        weight = self.intrinsic_weight(h, env_steps)
 
         def one(carry, inputs):
             learner, intrinsic = carry
             batch, key = inputs
-            learner, metrics = self.learner.update(learner, batch, key, learner_hyper(h))
+            learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, learner_hyper(h, weight))
             if self.intrinsic is not None:
                 intrinsic, more = self.intrinsic.update(intrinsic, batch.obs, batch.action, batch.step_obs, intrinsic_hyper(h))
                 metrics = {**metrics, **more}
@@ -203,6 +235,19 @@ class OffPolicyAgent:
         metrics["count/update_iterations"] = jp.ones(())
         return learner, intrinsic, metrics
 
-    def _no_update_metrics(self, learner, intrinsic, buffer, h):
-        shapes = jax.eval_shape(lambda: self._updates(learner, intrinsic, buffer, h, jax.random.PRNGKey(0), jax.random.PRNGKey(0))[2])
+    def critic_batch(self, batch: Transition, intrinsic, h: Hyper, weight) -> Transition:
+        """The batch as the critic learns from it: the bonus folded into the reward with its
+        weight (shared value), or the one-step bonus for the intrinsic head; recomputed from
+        the current modules where asked (one step: obs -> step_obs)."""
+        if self.intrinsic is None:
+            return batch
+        if self.recompute:
+            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs, h.icm_eta)
+            batch = batch._replace(intrinsic=now, step_intrinsic=None if batch.step_intrinsic is None else now)
+        if self.spec.learner.intrinsic_head:
+            return batch
+        return batch._replace(reward=batch.reward + weight * batch.intrinsic)
+
+    def _no_update_metrics(self, learner, intrinsic, buffer, h, env_steps):
+        shapes = jax.eval_shape(lambda: self._updates(learner, intrinsic, buffer, h, env_steps, jax.random.PRNGKey(0), jax.random.PRNGKey(0))[2])
         return jax.tree.map(lambda s: jp.zeros(s.shape, s.dtype), shapes)

@@ -13,7 +13,7 @@ from typing import Callable
 from brax import envs as brax_envs
 
 from irm_nav.config import ConfigError, coerce, replace_checked
-from irm_nav.envs import dynamic_obstacles, empty, procedural_maze, random_boxes, static_maze
+from irm_nav.envs import dynamic_obstacles, empty, procedural_maze, random_boxes, static_maze, trap_probe
 from irm_nav.envs.nav_env import COLLISION, GOAL, RUNNING, TIMEOUT, NavConfig, NavEnv
 
 _REGISTRY: dict[str, tuple[type[NavEnv], Callable[[], NavConfig]]] = {
@@ -22,6 +22,7 @@ _REGISTRY: dict[str, tuple[type[NavEnv], Callable[[], NavConfig]]] = {
     "empty": (empty.Empty, empty.default_config),
     "dynamic_obstacles": (dynamic_obstacles.DynamicObstacles, dynamic_obstacles.default_config),
     "procedural_maze": (procedural_maze.ProceduralMaze, procedural_maze.default_config),
+    "trap_probe": (trap_probe.TrapProbe, trap_probe.default_config),
 }
 
 

@@ -94,6 +94,10 @@ class NavConfig:
     goal_clearance: float = 0.45  # m from the goal to the nearest obstacle
     goal_dist_min: float = 1.0  # m, start-goal distance range
     goal_dist_max: float = 6.0
+    # (xmin, ymin, xmax, ymax) where starts / goals are drawn (uniformly, with their clearance);
+    # (): the whole arena for starts, and goals around the start at goal_dist_min..max
+    start_region: tuple[float, ...] = ()
+    goal_region: tuple[float, ...] = ()
     sample_candidates: int = 64  # candidates drawn per sample (the first valid one is kept)
     box_clearance: float = 1.5  # m from start and goal to each movable box (scenes with boxes), along its whole path if it moves
     # domain randomisation
@@ -119,6 +123,12 @@ class NavConfig:
             require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
         require(0 <= self.lidar_dropout < 1, f"lidar_dropout must be in [0, 1), got {self.lidar_dropout}")
         require(self.action_latency in (0, 1), f"action_latency must be 0 or 1 (control steps), got {self.action_latency}")
+        for name in ("start_region", "goal_region"):
+            region = getattr(self, name)
+            require(
+                region == () or (len(region) == 4 and region[0] < region[2] and region[1] < region[3]),
+                f"{name} must be (xmin, ymin, xmax, ymax) with xmin < xmax and ymin < ymax, or empty for the whole arena; got {region}",
+            )
         require_range("friction_range", self.friction_range, 0.01, optional=True)
         require_range("mass_range", self.mass_range, 0.01, optional=True)
         require(
@@ -193,12 +203,16 @@ class NavEnv(Env):
         self._substeps = config.resolved_substeps()
         bounds = m.numeric("arena_bounds").data
         self.arena_lo, self.arena_hi = np.array(bounds[:2], np.float32), np.array(bounds[2:], np.float32)
+        self.start_lo, self.start_hi = self._region("start_region")
+        self.goal_lo, self.goal_hi = self._region("goal_region")
         data = mujoco.MjData(m)
         mujoco.mj_forward(m, data)
         static = ~self.obstacles.movable
         self._static_obstacles = geometry.Obstacles(*(x[static] for x in self.obstacles))
         self._static_frames = geometry.obstacle_frames(self._static_obstacles, data.geom_xpos, data.geom_xmat)
-        self._safe_starts, self._safe_goals = self._safe_points(config.start_clearance, config.goal_clearance)
+        self._safe_starts, self._safe_goals = self._safe_points(
+            (config.start_clearance, self.start_lo, self.start_hi), (config.goal_clearance, self.goal_lo, self.goal_hi)
+        )
         self._data0 = mjx.make_data(m)
 
     # -- Brax Env interface -------------------------------------------------------------
@@ -210,6 +224,11 @@ class NavEnv(Env):
     @property
     def action_size(self) -> int:
         return 2
+
+    @property
+    def command_slots(self) -> tuple[int, int]:
+        """Observation indices of the previous command (v, w): in the next observation, the action itself."""
+        return self.config.n_bins + 2, self.config.n_bins + 3
 
     @property
     def backend(self) -> str:
@@ -334,21 +353,26 @@ class NavEnv(Env):
 
     def sample_start_goal(self, rng: jax.Array, layout=0) -> tuple[jp.ndarray, jp.ndarray]:
         """A start with `start_clearance` and a goal with `goal_clearance` from the obstacles of
-        `layout`, inside the arena, goal_dist_min <= |goal - start| <= goal_dist_max. Draws
-        `sample_candidates` of each and keeps the first valid one; if none is valid (vanishingly
-        rare) it falls back to a precomputed safe grid point, which keeps the clearance but not
-        the distance range."""
+        `layout`, inside the arena (and the start / goal regions where set), goal_dist_min <=
+        |goal - start| <= goal_dist_max. Draws `sample_candidates` of each and keeps the first
+        valid one; if none is valid (vanishingly rare) it falls back to a precomputed safe grid
+        point, which keeps the clearance and the region but not the distance range."""
         cfg = self.config
         k_start, k_start_safe, k_radius, k_angle, k_goal_safe = jax.random.split(rng, 5)
         n = cfg.sample_candidates
-        starts = jax.random.uniform(k_start, (n, 2), minval=self.arena_lo, maxval=self.arena_hi)
+        starts = jax.random.uniform(k_start, (n, 2), minval=self.start_lo, maxval=self.start_hi)
         start = _first_valid(
             starts, self.static_clearance(starts, layout) >= cfg.start_clearance, _pick(k_start_safe, self._safe_starts[layout])
         )
-        radius = jax.random.uniform(k_radius, (n,), minval=cfg.goal_dist_min, maxval=cfg.goal_dist_max)
-        angle = jax.random.uniform(k_angle, (n,), minval=-jp.pi, maxval=jp.pi)
-        goals = start + radius[:, None] * jp.stack([jp.cos(angle), jp.sin(angle)], axis=-1)
-        inside = jp.all((goals >= self.arena_lo) & (goals <= self.arena_hi), axis=-1)
+        if cfg.goal_region:
+            goals = jax.random.uniform(k_radius, (n, 2), minval=self.goal_lo, maxval=self.goal_hi)
+            distance = jp.linalg.norm(goals - start, axis=-1)
+            inside = (distance >= cfg.goal_dist_min) & (distance <= cfg.goal_dist_max)
+        else:
+            radius = jax.random.uniform(k_radius, (n,), minval=cfg.goal_dist_min, maxval=cfg.goal_dist_max)
+            angle = jax.random.uniform(k_angle, (n,), minval=-jp.pi, maxval=jp.pi)
+            goals = start + radius[:, None] * jp.stack([jp.cos(angle), jp.sin(angle)], axis=-1)
+            inside = jp.all((goals >= self.arena_lo) & (goals <= self.arena_hi), axis=-1)
         valid = inside & (self.static_clearance(goals, layout) >= cfg.goal_clearance)
         goal = _first_valid(goals, valid, _pick(k_goal_safe, self._safe_goals[layout]))
         return start, goal
@@ -453,20 +477,32 @@ class NavEnv(Env):
             **{f"reward/{n}": terms.get(n, zero) for n in names},
         }
 
-    def _safe_points(self, *clearances: float) -> list[jp.ndarray]:
-        """Per clearance, (num_layouts, _SAFE_POINTS, 2): for each layout, grid points (5 cm
-        spacing) with that clearance from every obstacle that stays put, spread over all such."""
+    def _region(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) corners of a start / goal region, the arena where it is not set."""
+        region = getattr(self.config, name)
+        if not region:
+            return self.arena_lo, self.arena_hi
+        lo, hi = np.array(region[:2], np.float32), np.array(region[2:], np.float32)
+        if np.any(lo < self.arena_lo) or np.any(hi > self.arena_hi):
+            raise ConfigError(f"{name} {region} reaches outside the arena {tuple(self.arena_lo) + tuple(self.arena_hi)} of scene {self.config.scene!r}")
+        return lo, hi
+
+    def _safe_points(self, *specs: tuple[float, np.ndarray, np.ndarray]) -> list[jp.ndarray]:
+        """Per (clearance, lo, hi), (num_layouts, _SAFE_POINTS, 2): for each layout, grid points
+        (5 cm spacing) inside [lo, hi] with that clearance from every obstacle that stays
+        put, spread over all such."""
         xs = np.arange(self.arena_lo[0], self.arena_hi[0], 0.05) + 0.025
         ys = np.arange(self.arena_lo[1], self.arena_hi[1], 0.05) + 0.025
         grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2).astype(np.float32)
         per_layout = jax.jit(lambda layouts: jax.lax.map(lambda layout: self.static_clearance(jp.asarray(grid), layout), layouts))
         distance = np.asarray(per_layout(jp.arange(self.num_layouts)))
         out = []
-        for clearance in clearances:
+        for clearance, lo, hi in specs:
+            within = np.all((grid >= lo) & (grid <= hi), axis=-1)
             points = []
-            for layout, free in enumerate(distance >= clearance):
+            for layout, free in enumerate((distance >= clearance) & within):
                 if not free.any():
-                    raise ConfigError(f"scene {self.config.scene!r} (layout {layout}) has no free point with clearance {clearance} m")
+                    raise ConfigError(f"scene {self.config.scene!r} (layout {layout}) has no free point with clearance {clearance} m in {tuple(lo) + tuple(hi)}")
                 points.append(grid[free][np.linspace(0, free.sum() - 1, _SAFE_POINTS).round().astype(int)])
             out.append(jp.asarray(np.stack(points)))
         return out

@@ -1,0 +1,204 @@
+"""The intrinsic bonus: its scale, schedule, value head, stored or recomputed rewards, the
+action echo, and the share the logs report, against hand computations."""
+
+import jax
+import numpy as np
+import pytest
+from jax import numpy as jp
+
+from irm_nav import train
+from irm_nav.agents import ALGORITHMS
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper
+from irm_nav.agents.off_policy import OffPolicyAgent
+from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec
+from irm_nav.config import ConfigError
+from irm_nav.replay import Transition
+from tests.point_env import PointGoal
+
+OBS, ACT, ENVS = 6, 2, 8
+GAMMA = 0.9
+HYPER = IntrinsicHyper(jp.float32(1e-3), jp.float32(0.2), jp.float32(1.0), jp.float32(GAMMA))
+
+
+def module(**overrides):
+    config = IntrinsicConfig(use_icm=True, use_rem=True, hidden=(16, 16), features=8, **overrides)
+    return Intrinsic(config, OBS, ACT)
+
+
+def rollout(seed: int, steps: int):
+    """Random observations, actions, external rewards and episode ends for ENVS environments."""
+    rng = np.random.default_rng(seed)
+    f = lambda *shape: jp.asarray(rng.normal(size=shape), jp.float32)
+    done = jp.asarray(rng.uniform(size=(steps, ENVS)) < 0.2, jp.float32)
+    return f(steps, ENVS, OBS), jp.asarray(rng.uniform(-1, 1, (steps, ENVS, ACT)), jp.float32), f(steps, ENVS, OBS), done, 10 * f(steps, ENVS)
+
+
+def discounted(rewards: np.ndarray, done: np.ndarray, gamma: float, episodic: bool = True) -> np.ndarray:
+    """R_t = gamma * R_{t-1} + r_t per environment, restarted after an episode's last step."""
+    out, ret = np.zeros_like(rewards), np.zeros(rewards.shape[1])
+    for t in range(len(rewards)):
+        ret = gamma * ret + rewards[t]
+        out[t] = ret
+        if episodic:
+            ret = ret * (1 - done[t])
+    return out
+
+
+@pytest.mark.parametrize("scale", ["extrinsic", "none"])
+def test_bonus_is_r_hat_in_units_of_the_external_returns_std(scale):
+    m = module(scale=scale)
+    state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
+    obs, action, next_obs, done, reward = rollout(1, 12)
+    collect = jax.jit(m.collect)
+    for t in range(12):
+        icm, rem = m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.eta)
+        bonus, state, metrics = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER)
+    # the statistics of everything seen: the variance of every step's discounted external return
+    returns = discounted(np.asarray(reward), np.asarray(done), GAMMA)
+    expected_scale = np.sqrt(returns.var() + 1e-8) if scale == "extrinsic" else 1.0
+    assert float(metrics["intrinsic/scale"]) == pytest.approx(expected_scale, rel=1e-3)
+    r_hat = m.combine(icm / np.sqrt(state.icm_return_rms.var + 1e-8), rem / np.sqrt(state.rem_return_rms.var + 1e-8))
+    np.testing.assert_allclose(np.asarray(bonus), expected_scale * np.asarray(r_hat), rtol=1e-3)
+    assert float(metrics["intrinsic/icm_raw"]) == pytest.approx(float(jp.mean(icm)), rel=1e-5)
+
+
+@pytest.mark.parametrize("episodic", [True, False])
+def test_module_returns_restart_at_episode_ends_only_when_episodic(episodic):
+    m = module(episodic=episodic)
+    state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
+    obs, action, next_obs, done, reward = rollout(2, 6)
+    raw = []
+    for t in range(6):  # the modules do not learn here, so the raw rewards are those of a fixed module ...
+        raw.append(np.asarray(m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.eta)[1]))
+        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER)
+    # ... but obs_rms moves, so compare each step's return with the raw rewards it was fed
+    expected = discounted(np.stack(raw), np.asarray(done), GAMMA, episodic)[-1] * (1 - np.asarray(done[-1]) if episodic else 1)
+    np.testing.assert_allclose(np.asarray(state.rem_return), expected, rtol=1e-5, atol=1e-6)
+    # the external return restarts at episode ends in both cases
+    ext = discounted(np.asarray(reward), np.asarray(done), GAMMA)[-1] * (1 - np.asarray(done[-1]))
+    np.testing.assert_allclose(np.asarray(state.ext_return), ext, rtol=1e-5, atol=1e-4)
+
+
+def test_without_the_command_slots_the_inverse_model_cannot_read_the_action():
+    # the next observation ends with the action just taken, as the env's previous command
+    # does; everything else is noise. Fresh data at every step, so that nothing is memorised.
+    def data(key, n=256):
+        k_obs, k_action, k_next = jax.random.split(key, 3)
+        action = jax.random.uniform(k_action, (n, ACT), minval=-1, maxval=1)
+        noise = jax.random.normal(k_next, (n, OBS - ACT))
+        return jax.random.normal(k_obs, (n, OBS)), action, jp.concatenate([noise, action], axis=-1)
+
+    losses = {}
+    for name, inputs in (("full", None), ("no_command", tuple(range(OBS - ACT)))):
+        m = Intrinsic(IntrinsicConfig(True, False, (32, 32), 16, inputs), OBS, ACT)
+        state = m.init(jax.random.PRNGKey(0), 8, HYPER)
+        state = state.replace(obs_rms=state.obs_rms.update(jp.concatenate(data(jax.random.PRNGKey(1), 4096)[::2])))
+
+        @jax.jit
+        def train(state):
+            step = lambda s, key: (m.update(s, *data(key), HYPER)[0], None)
+            return jax.lax.scan(step, state, jax.random.split(jax.random.PRNGKey(2), 250))[0]
+
+        state = train(state)
+        _, metrics = m.update(state, *data(jax.random.PRNGKey(3)), HYPER)  # the loss on unseen data
+        losses[name] = float(metrics["icm/inverse"])
+    assert losses["full"] < 0.02  # reads the answer off s'
+    assert losses["no_command"] > 0.25  # uniform actions have variance 1/3; nothing else predicts them
+
+
+def test_the_env_names_its_command_slots(get_env):
+    env = get_env("empty").env
+    reset = get_env("empty").reset(jax.random.PRNGKey(0))
+    state = get_env("empty").step(reset, jp.array([0.0, 0.5]))
+    v, w = env.config.v_max * 0.5, env.config.w_max * 0.5
+    command = np.asarray(state.obs)[list(env.command_slots)]
+    np.testing.assert_allclose(command, [v, w], rtol=1e-6)  # the raw observation's previous command
+
+
+def agent_with(**overrides):
+    config = train.make_config("test", algo="irm_td3", **overrides)
+    return OffPolicyAgent(ALGORITHMS["irm_td3"], config, PointGoal()), config
+
+
+def test_weight_schedule_constant_and_linear():
+    agent, config = agent_with(intrinsic_weight=0.4, intrinsic_schedule="linear", intrinsic_decay_steps=1000)
+    h = train.hyper_from_config(config)
+    got = [float(agent.intrinsic_weight(h, jp.int32(t))) for t in (0, 250, 1000, 5000)]
+    np.testing.assert_allclose(got, [0.4, 0.3, 0.0, 0.0], atol=1e-7)
+    agent, config = agent_with(intrinsic_weight=0.4)
+    assert float(agent.intrinsic_weight(train.hyper_from_config(config), jp.int32(10**6))) == pytest.approx(0.4)
+
+
+def replayed(n=16, seed=3):
+    rng = np.random.default_rng(seed)
+    f = lambda *shape: jp.asarray(rng.normal(size=shape), jp.float32)
+    z = jp.zeros(n)
+    return Transition(f(n, 5), jp.asarray(rng.uniform(-1, 1, (n, 2)), jp.float32), f(n), f(n) ** 2, f(n, 5), z, jp.full(n, 0.9), f(n, 5),
+                      step_intrinsic=f(n) ** 2, step_terminal=jp.ones(n))
+
+
+@pytest.mark.parametrize("source", ["stored", "recomputed"])
+def test_the_critic_learns_stored_or_recomputed_bonuses_with_their_weight(source):
+    agent, config = agent_with(intrinsic_weight=0.5, intrinsic_reward=source, n_step=1)
+    h = train.hyper_from_config(config)
+    state = jax.jit(agent.init)(jax.random.PRNGKey(0), h)
+    b = replayed()._replace(step_intrinsic=None, step_terminal=None)
+    got = agent.critic_batch(b, state.intrinsic, h, jp.float32(0.5))
+    bonus = b.intrinsic if source == "stored" else agent.intrinsic.bonus(state.intrinsic, b.obs, b.action, b.step_obs, h.icm_eta)
+    np.testing.assert_allclose(np.asarray(got.reward), np.asarray(b.reward + 0.5 * bonus), rtol=1e-6)
+    if source == "recomputed":  # from the current modules: not what was stored
+        assert not np.allclose(np.asarray(bonus), np.asarray(b.intrinsic))
+
+
+@pytest.mark.parametrize("episodic", [True, False])
+def test_intrinsic_head_targets_cut_only_episodic_bonuses(episodic):
+    td3 = TD3(LearnerSpec(intrinsic_head=True), (16, 16), 5, 2)
+    hyper = LearnerHyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))  # no smoothing noise
+    state = td3.init(jax.random.PRNGKey(0), hyper)
+    b = replayed()
+    b = b._replace(continued_obs=None if episodic else b.obs[::-1])  # every first step ended an episode
+    _, metrics = td3.update(state, b, jax.random.PRNGKey(1), hyper)
+    critic = lambda obs: td3.critic.apply(state.target_critic, obs, td3.actor.apply(state.target_actor, obs))  # (heads, n, 2)
+    if episodic:
+        expected_int = b.step_intrinsic  # terminal: no bootstrap
+    else:
+        expected_int = b.step_intrinsic + 0.8 * jp.min(critic(b.continued_obs)[..., 1], axis=0)
+    expected_ext = b.reward + b.discount * jp.min(critic(b.next_obs)[..., 0], axis=0)
+    assert float(metrics["q/intrinsic_target"]) == pytest.approx(float(jp.mean(expected_int)), rel=1e-5)
+    assert float(metrics["q/target"]) == pytest.approx(float(jp.mean(expected_ext)), rel=1e-5)
+
+
+def test_actor_ascends_external_plus_weighted_intrinsic_value():
+    td3 = TD3(LearnerSpec(intrinsic_head=True, policy_delay=1), (16, 16), 5, 2)
+    hyper = LearnerHyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))
+    state = td3.init(jax.random.PRNGKey(0), hyper)
+    b = replayed()
+    new, metrics = td3.update(state, b, jax.random.PRNGKey(1), hyper)
+    # with policy_delay 1 the actor steps at once, against the critic this update produced
+    q = td3.critic.apply(new.critic, b.obs, td3.actor.apply(state.actor, b.obs))[0]
+    assert float(metrics["loss/actor"]) == pytest.approx(-float(jp.mean(q[:, 0] + 0.7 * q[:, 1])), rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"intrinsic_episodic": False}, "intrinsic_episodic=false needs intrinsic_value=separate"),
+        ({"intrinsic_reward": "recomputed", "n_step": 3}, "intrinsic_reward=recomputed needs n_step=1 or intrinsic_value=separate"),
+        ({"intrinsic_schedule": "linear"}, "intrinsic_schedule=linear needs intrinsic_decay_steps >= 1"),
+        ({"intrinsic_scale": "huge"}, "intrinsic_scale='huge' is not valid; choose one of: 'extrinsic', 'none'"),
+    ],
+)
+def test_bad_intrinsic_options_are_one_line(overrides, message):
+    with pytest.raises(ConfigError) as error:
+        train.make_config("test", **overrides)
+    assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_intrinsic_share_is_the_weighted_bonus_share_of_the_reward_magnitude():
+    counts = {k: 0.0 for k in ("count/episodes", "count/goals", "count/collisions", "count/timeouts", "sum/episode_return",
+                               "sum/episode_intrinsic", "sum/episode_length", "sum/reward_external", "count/updates")}
+    metrics = {**counts, "count/env_steps": 100.0, "sum/reward_external_abs": 30.0, "sum/reward_intrinsic": 10.0}
+    summary = train.summarize_call(metrics)
+    assert summary["train/intrinsic_share"] == pytest.approx(10.0 / 40.0)
+    assert summary["reward/intrinsic"] == pytest.approx(0.1)
+
