@@ -32,13 +32,13 @@ from pathlib import Path
 
 import jax
 
-from irm_nav import baselines, envs, evaluation, records, train
+from irm_nav import baselines, compile_cache, envs, evaluation, records, train
 from irm_nav.checkpoint import Checkpointer, load_config
 from irm_nav.config import ConfigError, coerce, parse_key_values, replace_checked
 from irm_nav.evaluation import format_table
 
-OPTIONS = ("RUN", "ALGO", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "PAIRS", "DETOUR_RATIO", "STEP", "OUT")
-POLICY_OPTIONS = ("POLICY", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "PAIRS", "DETOUR_RATIO", "SEED", "OUT")
+OPTIONS = ("RUN", "ALGO", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "PAIRS", "DETOUR_RATIO", "STEP", "OUT", "CACHE")
+POLICY_OPTIONS = ("POLICY", "ENV", "SCENE", "EPISODES", "EVAL_SEED", "PAIRS", "DETOUR_RATIO", "SEED", "OUT", "CACHE")
 
 
 def load_run(run_dir: str | Path, step: int | None = None, algo: str | None = None, env: str | None = None, **overrides):
@@ -196,6 +196,7 @@ def main(argv: list[str]) -> dict:
         print(__doc__)
         return {}
     try:
+        compile_cache.enable(parse_key_values([a for a in argv if "=" in a]).get("CACHE"))
         options = parse_args(argv)
         return run_policy(**options) if "policy" in options else run(**options)
     except (ConfigError, FileNotFoundError) as error:

@@ -88,7 +88,7 @@ import jax
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import baselines, distributed, envs, records, train
+from irm_nav import baselines, compile_cache, distributed, envs, records, train
 from irm_nav.agents.common import Hyper
 from irm_nav.config import ConfigError, parse_key_values, replace_checked, require
 from irm_nav.evaluation import TestSet
@@ -133,6 +133,7 @@ class SweepConfig:
     train_overrides: tuple[str, ...] = ()  # "field=value" or "field=v1|v2"; env fields as "env.field=value"
     eval_scenes: tuple[str, ...] = ()  # scene specs the trained policies are also tested on (name or name:layouts)
     pair_with: str = "td3"  # the reference cell of the paired comparisons: method, or method:field=value,...
+    cache: str = ""  # the persistent compilation cache's folder, or off (irm_nav.compile_cache); empty: the default
 
     def check(self) -> None:
         require(re.fullmatch(r"[\w.-]+", self.name) is not None, f"NAME must be letters, digits, '_', '-' or '.', got {self.name!r}")
@@ -497,7 +498,7 @@ def write_outputs(sweep: SweepConfig, programs: list[list[Cell]], wall_s: float)
 _OPTIONS = {
     "NAME": "name", "METHODS": "methods", "SEEDS": "seeds", "SCENES": "scenes", "REWARDS": "reward_modes", "OUT": "out",
     "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s", "DEVICES": "devices", "PARALLEL": "parallel", "EVAL_SCENES": "eval_scenes",
-    "PAIR_WITH": "pair_with", "PRESET": "preset",
+    "PAIR_WITH": "pair_with", "PRESET": "preset", "CACHE": "cache",
 }
 _TRAIN_ALIASES = {"STEPS": "total_env_steps", "NUM_ENVS": "num_envs", "EPISODES": "eval_episodes", "PAIRS": "eval_pairs"}
 
@@ -535,6 +536,7 @@ def main(argv: list[str]) -> dict:
     try:
         argv, use_ray, address = split_ray_flag(argv)
         sweep = parse_args(argv)
+        compile_cache.enable(sweep.cache or None)
         programs = plan(sweep)
         print(f"sweep {sweep.name}{' (SMOKE RUN: --quick)' if sweep.quick else ''}: {sum(map(len, programs))} cells in "
               f"{len(programs)} programs, {sweep.seeds} seeds each, device {records.device()}", flush=True)

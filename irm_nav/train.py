@@ -25,17 +25,19 @@ import dataclasses
 import math
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Literal, NamedTuple
 
 import jax
 from jax import numpy as jp
 
-from irm_nav import envs, evaluation, multihost, records
+from irm_nav import compile_cache, envs, evaluation, multihost, records
 from irm_nav.agents import make_agent
 from irm_nav.agents.common import Hyper
 from irm_nav.checkpoint import Checkpointer, load_config, save_config
-from irm_nav.config import ConfigError, describe, parse_key_values, replace_checked, require
+from irm_nav.compile_cache import CompileCounter
+from irm_nav.config import ConfigError, describe, parse_key_values, replace_checked, require, require_range
 from irm_nav.evaluation import TestSet
 
 Algo = Literal["irm_td3", "icm_td3", "td3", "ddpg", "a3c"]
@@ -69,6 +71,11 @@ class TrainConfig:
     expl_noise_start: float = 1.0  # Gaussian exploration noise std, decaying linearly ...
     expl_noise_end: float = 0.1
     expl_noise_decay_steps: int = 20_000_000  # ... over this many env steps
+    expl_noise_per_env: tuple[float, ...] = ()  # (low, high): each environment's own std, drawn per episode, instead of the decay
+    critic_layernorm: bool = False  # LayerNorm in the critic's hidden layers
+    critic_atoms: int = 0  # > 0: a distributional (C51) critic with this many atoms on [critic_v_min, critic_v_max]
+    critic_v_min: float = -150.0
+    critic_v_max: float = 150.0
     # intrinsic reward mechanism (icm_td3, irm_td3; irm_nav/agents/intrinsic.py): the critic
     # learns r_ext + w(t) * bonus, the bonus in units of the external return's running std
     intrinsic_weight: float = 0.1  # w: the bonus's scale as a fraction of the external return's
@@ -138,6 +145,13 @@ class TrainConfig:
             f"intrinsic_reward=recomputed needs n_step=1 or intrinsic_value=separate (an n-step sum holds stored bonuses), got n_step={self.n_step}",
         )
         require(self.detour_ratio >= 1, f"detour_ratio must be >= 1, got {self.detour_ratio}")
+        require_range("expl_noise_per_env", self.expl_noise_per_env, 0.0, optional=True)
+        require(self.critic_atoms == 0 or self.critic_atoms >= 2, f"critic_atoms must be 0 (a scalar critic) or >= 2, got {self.critic_atoms}")
+        require(self.critic_v_min < self.critic_v_max, f"critic_v_min ({self.critic_v_min}) must be < critic_v_max ({self.critic_v_max})")
+        require(
+            not (self.critic_atoms and self.intrinsic_value == "separate" and self.algo in ("icm_td3", "irm_td3")),
+            "critic_atoms > 0 (a distributional critic) and intrinsic_value=separate do not combine; choose one",
+        )
         require(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
         require(self.a3c_n_steps >= 1, f"a3c_n_steps must be >= 1, got {self.a3c_n_steps}")
         for name in ("actor_lr", "critic_lr", "intrinsic_lr", "a3c_lr"):
@@ -345,8 +359,19 @@ def summarize_test(episodes: dict, test_set: TestSet) -> dict:
     return evaluation.summarize(episodes, test_set.shortest, test_set.detour)
 
 
+def _specs(tree):
+    """Shapes, dtypes, placements and weak types of a state's leaves, for lowering a program
+    without touching (possibly donated) buffers."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding, weak_type=x.aval.weak_type), tree)
+
+
 def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, resume: bool = False, progress: bool = True) -> dict:
-    """Trains with logging and checkpoints; returns the final summary (also in summary.json)."""
+    """Trains with logging and checkpoints; returns the final summary (also in summary.json).
+
+    The programs are compiled ahead of the loop (`lower().compile()`): the initial state's
+    and the training call's on the critical path, the evaluation's on a worker thread while
+    the first calls train. `compile` in the summary holds what that cost and how many
+    programs came from the persistent cache (irm_nav.compile_cache)."""
     from tqdm import tqdm
 
     from irm_nav.logger import Logger
@@ -356,26 +381,38 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         config = config_from_json(load_config(run_dir))
     elif (run_dir / "checkpoints").exists():
         raise ConfigError(f"{run_dir} already holds a run; pass --resume to continue it, or choose another OUT/RUN")
+    counter = CompileCounter().__enter__()
+    t_start = time.perf_counter()
     trainer = make_train(config)
     primary = multihost.is_primary()  # with several hosts one process writes the logs (orbax coordinates the checkpoints)
     if primary:
         save_config(run_dir, config_to_json(config))
     checkpointer = Checkpointer(run_dir)
-    t_start = time.perf_counter()
-    state = jax.jit(trainer.init)(jax.random.PRNGKey(config.seed))
+    key = jax.random.PRNGKey(config.seed)
+    state = jax.jit(trainer.init).lower(key).compile()(key)
     calls_done = 0
     if resume and checkpointer.latest_step() is not None:
         calls_done = checkpointer.latest_step()
         state = checkpointer.restore(state)
         print(f"resumed {run_dir} after call {calls_done} ({int(state.env_steps):,} env steps)")
-    chunk = jax.jit(trainer.chunk, donate_argnums=0)
+    chunk = jax.jit(trainer.chunk, donate_argnums=0).lower(_specs(state)).compile()
+    startup_s = time.perf_counter() - t_start  # the env and agent built, init run, the call compiled
     test_set = make_test_set(trainer)
-    evaluate = make_evaluate(trainer, test_set)
-    logger = Logger(run_dir, enabled=primary)
+    compiler = ThreadPoolExecutor(max_workers=1)
+    evaluate_later = compiler.submit(lambda specs: make_evaluate(trainer, test_set).lower(specs).compile(), _specs(state))
+    logger = Logger(run_dir, enabled=primary, resume_after=int(state.env_steps) if calls_done else None)
     bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not (progress and primary), unit="call", dynamic_ncols=True)
     last_save = time.perf_counter()
     reached_target_s = None
-    eval_summary = {}
+    eval_summary, waited_s = {}, 0.0
+
+    def evaluate(state):
+        nonlocal waited_s
+        t0 = time.perf_counter()
+        program = evaluate_later.result()  # compiled meanwhile; a wait for it counts as compile time
+        waited_s += time.perf_counter() - t0
+        return summarize_test(jax.device_get(program(state)), test_set)
+
     try:
         for call in range(calls_done, trainer.num_calls):
             t0 = time.perf_counter()
@@ -387,18 +424,18 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
             if problem:
                 raise TrainingDiverged(f"training diverged at call {call + 1}: {problem}; the last good checkpoint is kept in {checkpointer.dir}")
             env_steps = int(state.env_steps)
-            summary.update({"time/wall_s": time.perf_counter() - t_start, "time/env_steps_per_s": metrics["count/env_steps"] / dt, "time/updates_per_s": summary["updates"] / dt})
+            summary.update({"time/wall_s": logger.resumed_wall_s + time.perf_counter() - t_start, "time/env_steps_per_s": metrics["count/env_steps"] / dt, "time/updates_per_s": summary["updates"] / dt})
             last = call + 1 == trainer.num_calls
             evaluate_now = last or (config.eval_every_calls and (call + 1) % config.eval_every_calls == 0)
-            eval_summary = summarize_test(jax.device_get(evaluate(state)), test_set) if evaluate_now else {}
+            eval_summary = evaluate(state) if evaluate_now else {}
             summary.update({f"eval/{k}": float(eval_summary.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass", "spl")})
             summary.update({f"eval/detour_{k}": float(eval_summary.get("detour", {}).get(k, math.nan)) for k in evaluation.DETOUR_FIGURES})
             logger.write(env_steps, summary)
             bar.update(1)
             bar.set_postfix_str(
                 f"{summary['time/env_steps_per_s'] / 1e3:,.0f}k steps/s  return {summary['train/episode_return']:.1f}  "
-                f"success {summary['train/success_rate']:.2f}  intrinsic {summary['reward/intrinsic']:.3f}"
-                + (f"  eval success {eval_summary['success_rate']:.2f}" if eval_summary else "")
+                f"success {summary['train/success_rate']:.2f}  bonus share {summary['train/intrinsic_share']:.3f}"
+                + (f"  held-out success {eval_summary['success_rate']:.2f}" if eval_summary else "")
             )
             target_hit = config.target_success and eval_summary and eval_summary["success_rate"] >= config.target_success
             if target_hit and reached_target_s is None:
@@ -408,25 +445,31 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
                 last_save = time.perf_counter()
             if target_hit:
                 break
+        if not eval_summary:
+            eval_summary = evaluate(state)
     finally:
         bar.close()
         logger.close()
         checkpointer.close()
-    if not eval_summary:
-        eval_summary = summarize_test(jax.device_get(evaluate(state)), test_set)
+        compiler.shutdown(wait=True)
+        counter.__exit__()
     result = {
         "run": str(run_dir),
         "config": config_to_json(config),
         "env_steps": int(state.env_steps),
+        "updates": int(state.learner.critic_updates) if hasattr(state, "learner") else None,
         "wall_s": time.perf_counter() - t_start,
         "time_to_target_s": reached_target_s,
+        # startup: building the env and agent and compiling (or loading) the programs, as far as training waited for it
+        "compile": {**counter.summary(), "startup_s": startup_s + waited_s, "cache": compile_cache.active_folder()},
         "eval": eval_summary,
         "device": records.device(),
     }
     if primary:
         records.write_json(run_dir / "summary.json", result)
     detour = eval_summary["detour"]
-    print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s; held-out success {eval_summary['success_rate']:.3f} "
+    print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s (startup {result['compile']['startup_s']:.0f} s, "
+          f"{counter.hits} of {counter.requests} programs from the cache); held-out success {eval_summary['success_rate']:.3f} "
           f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes; "
           f"on the {detour['episodes']} detour pairs: success {detour['success_rate']:.3f}, timeouts {detour['timeouts']}); logs in {run_dir}")
     return result
@@ -440,6 +483,7 @@ USAGE = """usage: python -m irm_nav.train [KEY=VALUE ...] [--resume] [--help]
 
   ENV=static_maze  ALGO=irm_td3  SEED=0  STEPS=<total env steps>  NUM_ENVS=<n>
   PRESET=gpu|cpu|paper|test (default: gpu on a GPU, cpu otherwise)  OUT=runs  RUN=<name>
+  CACHE=<folder>|off  the persistent compilation cache (default ~/.cache/irm_nav/jax)
   DEVICES=<n>  split the environments and replay buffer over n devices (data parallel;
              over several hosts, n counts all their devices: see the README, Scaling out)
   any training field by name (below), and environment fields as env.<field>=value
@@ -449,14 +493,9 @@ Watch it: tensorboard --logdir OUT  (or read OUT/RUN/metrics.csv)
 """
 
 
-def parse_args(argv: list[str]) -> tuple[TrainConfig, dict]:
-    flags = [a for a in argv if a.startswith("--")]
-    unknown = [f for f in flags if f not in ("--resume", "--help", "-h")]
-    if unknown:
-        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --resume, --help")
-    args = parse_key_values([a for a in argv if not a.startswith("--")])
-    preset = args.pop("PRESET", None)
-    options = {"out": args.pop("OUT", "runs"), "name": args.pop("RUN", None), "resume": "--resume" in flags}
+def config_overrides(args: dict) -> dict:
+    """TrainConfig overrides from KEY=VALUE words: the upper-case aliases (ENV, ALGO, ...),
+    fields by name, and environment fields as env.<field>."""
     overrides, env_overrides = {}, []
     for key, value in args.items():
         if key.startswith("env."):
@@ -465,7 +504,18 @@ def parse_args(argv: list[str]) -> tuple[TrainConfig, dict]:
             overrides[_ALIASES.get(key, key)] = value
     if env_overrides:
         overrides["env_overrides"] = tuple(env_overrides)
-    return make_config(preset, **overrides), options
+    return overrides
+
+
+def parse_args(argv: list[str]) -> tuple[TrainConfig, dict]:
+    flags = [a for a in argv if a.startswith("--")]
+    unknown = [f for f in flags if f not in ("--resume", "--help", "-h")]
+    if unknown:
+        raise ConfigError(f"unknown flag {unknown[0]}; valid flags: --resume, --help")
+    args = parse_key_values([a for a in argv if not a.startswith("--")])
+    preset = args.pop("PRESET", None)
+    options = {"out": args.pop("OUT", "runs"), "name": args.pop("RUN", None), "resume": "--resume" in flags, "cache": args.pop("CACHE", None)}
+    return make_config(preset, **config_overrides(args)), options
 
 
 def main(argv: list[str]) -> None:
@@ -477,6 +527,7 @@ def main(argv: list[str]) -> None:
     try:
         multihost.initialize()  # before anything touches a device; only for a launch of several processes
         config, options = parse_args(argv)
+        compile_cache.enable(options.pop("cache"))
         print(f"{config.algo} on {config.env}: {config.num_envs} envs, {config.total_env_steps:,} env steps, "
               f"device {jax.devices()[0].platform}", flush=True)
         run(config, **options)

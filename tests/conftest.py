@@ -24,6 +24,7 @@ from irm_nav import envs, train
 # subprocess of tests/test_distributed.py and the Ray workers inherit the variable.
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="irm_nav_jax_cache_")
+os.environ.setdefault("IRM_NAV_CACHE", os.environ["JAX_COMPILATION_CACHE_DIR"])  # the tools' own cache: the same folder
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 

@@ -266,3 +266,46 @@ def test_policy_delay_defaults_to_each_algorithms_own_and_can_equalise_actor_upd
     assert (delay("td3"), delay("irm_td3"), delay("ddpg")) == (2, 2, 1)
     # the fair arms: TD3 with DDPG's actor-update count, DDPG with TD3's
     assert (delay("td3", policy_delay=1), delay("ddpg", policy_delay=2)) == (1, 2)
+
+
+def test_c51_projection_against_a_hand_computation():
+    support = jp.linspace(-2.0, 2.0, 5)  # atoms at -2, -1, 0, 1, 2
+    probs = jp.array([[0.0, 0.5, 0.5, 0.0, 0.0]])
+    # r = 0.5, discount 0.5: the two atoms' values -1 -> 0, 0 -> 0.5 (half to 0, half to 1)
+    values = 0.5 + 0.5 * support[None]
+    projected = np.asarray(losses.c51_project(values, probs, support))[0]
+    np.testing.assert_allclose(projected, [0.0, 0.0, 0.75, 0.25, 0.0], atol=1e-6)
+    # beyond the support: clipped to its end atoms; the mass is kept
+    far = np.asarray(losses.c51_project(jp.array([[-9.0, 9.0, 1.5, 0.0, 0.0]]), jp.array([[0.2, 0.3, 0.5, 0.0, 0.0]]), support))[0]
+    np.testing.assert_allclose(far, [0.2, 0.0, 0.0, 0.25, 0.55], atol=1e-6)
+    assert float(far.sum()) == pytest.approx(1.0)
+
+
+def test_c51_target_takes_the_head_with_the_smaller_expectation():
+    support = jp.linspace(-1.0, 1.0, 3)
+    actor_apply = lambda p, s: jp.zeros((s.shape[0], ACT))
+    # head 0 all mass on +1, head 1 all mass on 0: the target keeps head 1's distribution
+    critic_apply = lambda p, s, a: jp.stack([jp.tile(jp.array([-20.0, -20.0, 20.0]), (s.shape[0], 1)), jp.tile(jp.array([-20.0, 20.0, -20.0]), (s.shape[0], 1))])
+    target = losses.c51_target(actor_apply, critic_apply, None, None, jp.zeros((2, OBS)), jp.array([0.0, 0.5]), jp.array([0.0, 1.0]),
+                               jp.array([0.9, 0.9]), 0.0, 0.5, jax.random.PRNGKey(0), support)
+    # sample 0: 0 + 0.9 * 0 = 0 -> atom 0; sample 1: terminal, the reward 0.5 -> half on 0, half on 1
+    np.testing.assert_allclose(np.asarray(target), [[0.0, 1.0, 0.0], [0.0, 0.5, 0.5]], atol=1e-5)
+
+
+def test_per_environment_noise_levels_are_drawn_in_range_and_again_when_an_episode_ends():
+    from irm_nav import train
+    from irm_nav.agents import make_agent
+    from tests.point_env import PointGoal
+
+    config = train.make_config("test", algo="td3", num_envs=64, expl_noise_per_env=(0.05, 0.4), learning_starts=0)
+    agent = make_agent("td3", config, PointGoal())
+    state = agent.init(jax.random.PRNGKey(0), train.hyper_from_config(config))
+    sigma = np.asarray(state.sigma)
+    assert sigma.min() >= 0.05 and sigma.max() <= 0.4 and np.std(sigma) > 0.05
+    step = jax.jit(agent.iteration)
+    new, _ = step(state)
+    ended = np.asarray(new.env_state.done) > 0
+    np.testing.assert_array_equal(np.asarray(new.sigma)[~ended], sigma[~ended])
+    for _ in range(30):  # PointGoal's episodes last at most 20 steps: every environment has ended one
+        new, _ = step(new)
+    assert np.all(np.asarray(new.sigma) != sigma)

@@ -1,13 +1,17 @@
 """The training step and loop: vmapped seeds, learning, resume, divergence, bad config."""
 
+import csv
 import json
+import os
+import subprocess
+import sys
 
 import jax
 import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import logger, train
+from irm_nav import train
 from irm_nav.checkpoint import Checkpointer
 from irm_nav.config import ConfigError
 from irm_nav.evaluation import run_episodes, summarize
@@ -147,24 +151,42 @@ def read_final(run_dir, config):
     return step, state
 
 
-def test_resume_after_a_kill_continues_from_the_checkpoint(tiny_run, tmp_path, monkeypatch):
+def tensorboard_steps(tb_dir):
+    """(event files, {tag: [steps]}) of a TensorBoard folder, read record by record (TFRecord:
+    length, its crc, the Event proto, its crc)."""
+    from tensorboardX.proto import event_pb2
+
+    files, steps = sorted(tb_dir.glob("events.out.tfevents.*")), {}
+    for path in files:
+        data, at = path.read_bytes(), 0
+        while at < len(data):
+            length = int.from_bytes(data[at : at + 8], "little")
+            event = event_pb2.Event.FromString(data[at + 12 : at + 12 + length])
+            at += 12 + length + 4
+            for value in event.summary.value:
+                steps.setdefault(value.tag, []).append(event.step)
+    return files, steps
+
+
+def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, tmp_path, monkeypatch):
     full_dir, config = tiny_run  # the same run, not killed
 
-    calls = {"n": 0}
-    original = logger.Logger.write
+    saves = {"n": 0}
+    original = Checkpointer.save
 
-    def dying_write(self, step, scalars):
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt  # killed while logging the second call
-        original(self, step, scalars)
+    def dying_save(self, step, state):
+        saves["n"] += 1
+        if saves["n"] == 2:
+            raise KeyboardInterrupt  # killed after logging the second call, before its checkpoint
+        original(self, step, state)
 
-    monkeypatch.setattr(logger.Logger, "write", dying_write)
+    monkeypatch.setattr(Checkpointer, "save", dying_save)
     with pytest.raises(KeyboardInterrupt):
         train.run(config, out=tmp_path / "killed", progress=False)
-    monkeypatch.setattr(logger.Logger, "write", original)
+    monkeypatch.setattr(Checkpointer, "save", original)
     run_dir = tmp_path / "killed" / train.run_name(config)
     assert Checkpointer(run_dir).latest_step() == 1  # one interval lost at most
+    assert len((run_dir / "metrics.csv").read_text().strip().splitlines()) == 3  # both calls logged, one not saved
     with pytest.raises(ConfigError, match="pass --resume"):
         train.run(config, out=tmp_path / "killed", progress=False)
     resumed = train.run(config, out=tmp_path / "killed", resume=True, progress=False)
@@ -176,9 +198,29 @@ def test_resume_after_a_kill_continues_from_the_checkpoint(tiny_run, tmp_path, m
     assert step_a == step_b
     for a, b in zip(jax.tree.leaves(final_params(state_a)), jax.tree.leaves(final_params(state_b))):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # same seed, same result
-    rows = (run_dir / "metrics.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + train.make_train(config).num_calls  # header + one row per call
+    # the log reads as one run: one row per call, steps rising, the clock never going back
+    with open(run_dir / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["env_steps"]) for r in rows] == [800, 1600] == [int(r["env_steps"]) for r in csv.DictReader(open(full_dir / "metrics.csv"))]
+    assert float(rows[1]["time/wall_s"]) >= float(rows[0]["time/wall_s"])
+    files, steps = tensorboard_steps(run_dir / "tb")
+    assert len(files) == 1 and steps["train/success_rate"] == [800, 1600]
     assert json.loads((run_dir / "summary.json").read_text())["env_steps"] == config.total_env_steps
+
+
+def test_a_second_identical_run_compiles_nothing(tmp_path):
+    # two processes, as two commands would be, sharing one cache folder
+    command = [sys.executable, "-m", "irm_nav.train", "PRESET=test", "ENV=empty", "STEPS=800", "env.max_steps=30", "eval_episodes=8",
+               f"CACHE={tmp_path / 'cache'}"]
+    summaries = []
+    for run in ("first", "second"):
+        done = subprocess.run([*command, f"OUT={tmp_path / run}"], capture_output=True, text=True, env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        summaries.append(json.loads((tmp_path / run / "empty-irm_td3-s0" / "summary.json").read_text())["compile"])
+    first, second = summaries
+    assert first["compiled"] > 10 and first["from_cache"] == 0
+    assert second["programs"] == first["programs"] and second["compiled"] == 0  # every program came from the cache
+    assert any((tmp_path / "cache").iterdir())
 
 
 def test_divergence_names_the_module_and_keeps_the_last_good_checkpoint(tmp_path):

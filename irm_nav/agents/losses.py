@@ -52,13 +52,67 @@ def critic_loss(critic_params, critic_apply: Apply, obs, action, target) -> tupl
     return jp.sum(jp.mean(jp.square(q - jax.lax.stop_gradient(target)), axis=1)), q
 
 
-def actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Apply, obs, intrinsic_weight=None) -> jp.ndarray:
+def actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Apply, obs, intrinsic_weight=None, support=None) -> jp.ndarray:
     """Deterministic policy gradient through the first critic head: -mean Q_1(s, pi(s)); with
-    an intrinsic value output, -mean (Q_1,ext + intrinsic_weight * Q_1,int)."""
+    an intrinsic value output, -mean (Q_1,ext + intrinsic_weight * Q_1,int); with a
+    distributional critic (`support`), Q_1 is the expectation of its atoms."""
     q = critic_apply(critic_params, obs, actor_apply(actor_params, obs))[0]
-    if intrinsic_weight is not None:
+    if support is not None:
+        q = jp.sum(jax.nn.softmax(q, axis=-1) * support, axis=-1)
+    elif intrinsic_weight is not None:
         q = q[..., 0] + intrinsic_weight * q[..., 1]
     return -jp.mean(q)
+
+
+def c51_target(
+    actor_apply: Apply,
+    critic_apply: Apply,
+    target_actor,
+    target_critic,
+    next_obs: jp.ndarray,
+    reward: jp.ndarray,
+    terminal: jp.ndarray,
+    discount: jp.ndarray,
+    policy_noise: jp.ndarray,
+    noise_clip: jp.ndarray,
+    key: jax.Array,
+    support: jp.ndarray,
+) -> jp.ndarray:
+    """The distributional (C51, Bellemare et al. 2017) counterpart of `td3_target`: the
+    target critic head with the smaller expected value at the smoothed next action (clipped
+    double Q, as FastTD3 does), its distribution shifted to r + discount * (1 - terminal) * z
+    and projected back onto the fixed `support` z (atoms). Returns (B, atoms) probabilities."""
+    next_action = actor_apply(target_actor, next_obs)
+    eps = jp.clip(policy_noise * jax.random.normal(key, next_action.shape), -noise_clip, noise_clip)
+    next_action = jp.clip(next_action + eps, -1.0, 1.0)
+    probs = jax.nn.softmax(critic_apply(target_critic, next_obs, next_action), axis=-1)  # (heads, B, atoms)
+    chosen = jp.argmin(jp.sum(probs * support, axis=-1), axis=0)  # (B,)
+    p = jp.take_along_axis(probs, chosen[None, :, None], axis=0)[0]
+    shifted = reward[:, None] + (discount * (1.0 - terminal))[:, None] * support[None, :]
+    return c51_project(shifted, p, support)
+
+
+def c51_project(values: jp.ndarray, probs: jp.ndarray, support: jp.ndarray) -> jp.ndarray:
+    """Probabilities `probs` at `values` (B, atoms), clipped to the support's range and split
+    between the two atoms around each value in proportion to its distance to them."""
+    v_min, v_max = support[0], support[-1]
+    delta = (v_max - v_min) / (support.shape[0] - 1)
+    b = (jp.clip(values, v_min, v_max) - v_min) / delta
+    lower, upper = jp.floor(b), jp.ceil(b)
+    same = upper == lower  # a value on an atom goes to that atom whole
+    w_lower = jp.where(same, 1.0, upper - b)
+    w_upper = jp.where(same, 0.0, b - lower)
+    atoms = support.shape[0]
+    one_hot = lambda index: jax.nn.one_hot(index.astype(jp.int32), atoms)
+    return jp.einsum("ba,bak->bk", probs * w_lower, one_hot(lower)) + jp.einsum("ba,bak->bk", probs * w_upper, one_hot(upper))
+
+
+def c51_critic_loss(critic_params, critic_apply: Apply, obs, action, target_probs) -> tuple[jp.ndarray, jp.ndarray]:
+    """Sum over critic heads of the mean cross-entropy to the projected target distribution;
+    also returns the logits."""
+    logits = critic_apply(critic_params, obs, action)  # (heads, B, atoms)
+    log_p = jax.nn.log_softmax(logits, axis=-1)
+    return jp.sum(jp.mean(-jp.sum(jax.lax.stop_gradient(target_probs) * log_p, axis=-1), axis=-1)), logits
 
 
 def polyak(target, online, tau):

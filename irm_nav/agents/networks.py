@@ -12,15 +12,19 @@ from jax import numpy as jp
 
 
 class MLP(nn.Module):
-    """Dense layers with ReLU between them (none after the last)."""
+    """Dense layers with ReLU between them (none after the last); with `layer_norm`, each
+    hidden layer's output is layer-normalised before its ReLU (as FastTD3's critic)."""
 
     sizes: Sequence[int]
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, x):
         for i, size in enumerate(self.sizes):
             x = nn.Dense(size, name=f"dense_{i}")(x)
             if i < len(self.sizes) - 1:
+                if self.layer_norm:
+                    x = nn.LayerNorm(name=f"norm_{i}")(x)
                 x = nn.relu(x)
         return x
 
@@ -39,7 +43,8 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     """(obs, action) -> Q values, (heads, ...) or, with `outputs` > 1, (heads, ..., outputs):
     `heads` = 2 for TD3's twin critics; a second output is the value of the intrinsic
-    bonus (an agent with its own value head for it), on the same torso.
+    bonus (an agent with its own value head for it), on the same torso; a distributional
+    critic's outputs are the logits of its atoms.
 
     The action enters at the input with the observation, so every layer's weights get a
     gradient (the lineage's critic multiplied by `.weight.data`, so two of its layers never
@@ -48,11 +53,12 @@ class Critic(nn.Module):
     hidden: Sequence[int]
     heads: int = 2
     outputs: int = 1
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs, action):
         x = jp.concatenate([obs, action], axis=-1)
-        q = [MLP((*self.hidden, self.outputs), name=f"q{i}")(x) for i in range(self.heads)]
+        q = [MLP((*self.hidden, self.outputs), self.layer_norm, name=f"q{i}")(x) for i in range(self.heads)]
         q = jp.stack(q, axis=0)  # (heads, ..., outputs)
         return q[..., 0] if self.outputs == 1 else q
 

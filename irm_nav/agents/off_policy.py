@@ -58,6 +58,7 @@ class OffPolicyState:
     env_steps: jp.ndarray  # int32, all environments together
     episode_return: jp.ndarray  # (N,)
     episode_intrinsic: jp.ndarray  # (N,)
+    sigma: jp.ndarray  # (N,) each environment's exploration noise std, with expl_noise_per_env (else unused)
 
 
 def learner_hyper(h: Hyper, intrinsic_weight=None) -> LearnerHyper:
@@ -79,7 +80,9 @@ class OffPolicyAgent:
         uses_intrinsic = spec.use_icm or spec.use_rem
         head = uses_intrinsic and config.intrinsic_value == "separate"
         self.recompute = uses_intrinsic and config.intrinsic_reward == "recomputed"
-        self.spec = spec = spec._replace(learner=spec.learner._replace(intrinsic_head=head))
+        learner = spec.learner._replace(intrinsic_head=head, layer_norm=config.critic_layernorm, atoms=config.critic_atoms,
+                                        v_min=config.critic_v_min, v_max=config.critic_v_max)
+        self.spec = spec = spec._replace(learner=learner)
         self.learner = TD3(spec.learner, tuple(config.hidden), obs_size, action_size, axis_name)
         self.intrinsic = None
         if uses_intrinsic:
@@ -105,6 +108,10 @@ class OffPolicyAgent:
 
     def init(self, key: jax.Array, hyper: Hyper) -> OffPolicyState:
         k_env, k_learner, k_intrinsic, k_next = jax.random.split(key, 4)
+        sigma = jp.zeros(self.num_envs)
+        if self.config.expl_noise_per_env:
+            k_next, k_sigma = jax.random.split(k_next)
+            sigma = self._draw_sigma(collectives.own_key(k_sigma, self.axis_name))
         env_state = jax.vmap(self.env.reset)(jax.random.split(collectives.own_key(k_env, self.axis_name), self.num_envs))
         intrinsic = None
         if self.intrinsic is not None:
@@ -124,7 +131,12 @@ class OffPolicyAgent:
             env_steps=jp.zeros((), jp.int32),
             episode_return=zeros,
             episode_intrinsic=zeros,
+            sigma=sigma,
         )
+
+    def _draw_sigma(self, key):
+        low, high = self.config.expl_noise_per_env
+        return jax.random.uniform(key, (self.num_envs,), minval=low, maxval=high)
 
     def device_local(self, state: OffPolicyState) -> OffPolicyState:
         """True where each device holds its own leaves in data-parallel training: its
@@ -136,6 +148,7 @@ class OffPolicyAgent:
             window_done=True,
             episode_return=True,
             episode_intrinsic=True,
+            sigma=True,
         )
         if state.intrinsic is not None:
             local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True, ext_return=True))
@@ -151,7 +164,10 @@ class OffPolicyAgent:
         rng, *keys = jax.random.split(state.rng, 5)
         k_noise, k_random, k_sample, k_update = (collectives.own_key(k, self.axis_name) for k in keys)
         obs = state.env_state.obs
-        sigma = linear_schedule(h.expl_noise_start, h.expl_noise_end, state.env_steps, cfg.expl_noise_decay_steps)
+        if cfg.expl_noise_per_env:  # FastTD3's: a std per environment, drawn again when its episode ends
+            sigma = state.sigma[:, None]
+        else:
+            sigma = linear_schedule(h.expl_noise_start, h.expl_noise_end, state.env_steps, cfg.expl_noise_decay_steps)
         noisy = jp.clip(self.learner.act(state.learner, obs) + sigma * jax.random.normal(k_noise, (self.num_envs, 2)), -1.0, 1.0)
         uniform = jax.random.uniform(k_random, (self.num_envs, 2), minval=-1.0, maxval=1.0)
         action = jp.where(state.env_steps < cfg.learning_starts, uniform, noisy)
@@ -196,7 +212,7 @@ class OffPolicyAgent:
             **collectives.mean(metrics, self.axis_name),
             **collectives.total(episode, self.axis_name),
             **update_metrics,
-            "explore/sigma": sigma,
+            "explore/sigma": jp.mean(sigma),
         }
         new_state = state.replace(
             env_state=env_state,
@@ -209,6 +225,7 @@ class OffPolicyAgent:
             env_steps=env_steps,
             episode_return=episode_return,
             episode_intrinsic=episode_intrinsic,
+            sigma=jp.where(done > 0, self._draw_sigma(jax.random.fold_in(k_noise, 1)), state.sigma) if cfg.expl_noise_per_env else state.sigma,
         )
         return new_state, metrics
 

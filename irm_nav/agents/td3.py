@@ -2,6 +2,11 @@
 smoothing, delayed actor and target updates. With one critic head, no smoothing and no
 delay the same learner is DDPG (see ddpg.py).
 
+With `atoms` > 0 the critics are distributional (C51, as FastTD3's): each head gives the
+logits of a distribution over fixed atoms, learns by cross-entropy to the clipped-double-Q
+target distribution projected onto the atoms (losses.c51_target), and the actor ascends
+the first head's expectation.
+
 With `intrinsic_head` each critic has a second output, the value of the intrinsic bonus
 alone (RND's two value heads, in TD3's terms): it learns one-step targets on the first
 step of each replayed transition, r_int + intrinsic_gamma * (1 - terminal_int) *
@@ -37,6 +42,10 @@ class LearnerSpec(NamedTuple):
     policy_delay: int = 2  # critic updates per actor / target update
     target_smoothing: bool = True  # noise on the target action
     intrinsic_head: bool = False  # a second critic output for the intrinsic bonus (see above)
+    layer_norm: bool = False  # LayerNorm in the critic's hidden layers
+    atoms: int = 0  # > 0: a distributional (C51) critic of this many atoms on [v_min, v_max]
+    v_min: float = -150.0
+    v_max: float = 150.0
 
 
 class LearnerHyper(NamedTuple):
@@ -66,7 +75,9 @@ class TD3:
     def __init__(self, spec: LearnerSpec, hidden: tuple[int, ...], obs_size: int, action_size: int, axis_name: str | None = None):
         self.spec, self.axis_name = spec, axis_name
         self.actor = Actor(hidden, action_size)
-        self.critic = Critic(hidden, spec.heads, outputs=2 if spec.intrinsic_head else 1)
+        outputs = spec.atoms if spec.atoms else 2 if spec.intrinsic_head else 1
+        self.critic = Critic(hidden, spec.heads, outputs=outputs, layer_norm=spec.layer_norm)
+        self.support = jp.linspace(spec.v_min, spec.v_max, spec.atoms) if spec.atoms else None
         self.obs_size, self.action_size = obs_size, action_size
 
     def init(self, key: jax.Array, hyper: LearnerHyper) -> LearnerState:
@@ -99,7 +110,14 @@ class TD3:
             next_obs, reward, terminal, discount, smoothing, hyper.noise_clip, k, output,
         )  # fmt: skip
         weight = None
-        if self.spec.intrinsic_head:
+        critic_loss_fn = losses.critic_loss
+        if self.support is not None:
+            y = losses.c51_target(
+                self.actor.apply, self.critic.apply, state.target_actor, state.target_critic, batch.next_obs,
+                batch.reward, batch.terminal, batch.discount, smoothing, hyper.noise_clip, k_ext, self.support,
+            )  # fmt: skip
+            critic_loss_fn = losses.c51_critic_loss
+        elif self.spec.intrinsic_head:
             int_next = batch.step_obs if batch.continued_obs is None else batch.continued_obs
             int_terminal = batch.step_terminal if batch.continued_obs is None else jp.zeros_like(batch.step_terminal)
             y = jp.stack([
@@ -109,7 +127,7 @@ class TD3:
             weight = hyper.intrinsic_weight
         else:
             y = target(batch.next_obs, batch.reward, batch.terminal, batch.discount, k_ext)
-        (critic_loss, q), grads = jax.value_and_grad(losses.critic_loss, has_aux=True)(
+        (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
             state.critic, self.critic.apply, batch.obs, batch.action, y
         )
         grads = collectives.mean(grads, self.axis_name)
@@ -118,7 +136,7 @@ class TD3:
         critic_updates = state.critic_updates + 1
 
         def actor_and_targets(_):
-            actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor.apply, critic, self.critic.apply, batch.obs, weight)
+            actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor.apply, critic, self.critic.apply, batch.obs, weight, self.support)
             grads = collectives.mean(grads, self.axis_name)
             updates, actor_opt = adam(hyper.actor_lr).update(grads, state.actor_opt)
             actor = optax.apply_updates(state.actor, updates)
@@ -132,6 +150,9 @@ class TD3:
         actor, actor_opt, target_actor, target_critic, actor_loss = jax.lax.cond(delayed, actor_and_targets, keep, None)
         new_state = LearnerState(actor, critic, target_actor, target_critic, actor_opt, critic_opt, critic_updates)
         external = (lambda x: x[..., 0]) if self.spec.intrinsic_head else (lambda x: x)
+        if self.support is not None:  # expectations of the logits' and the target's distributions
+            q = jp.sum(jax.nn.softmax(q, axis=-1) * self.support, axis=-1)
+            y = jp.sum(y * self.support, axis=-1)
         metrics = {
             "loss/critic": critic_loss,
             "loss/actor": actor_loss,
