@@ -28,7 +28,9 @@
   scale", whatever the reward's units (+-100 terminals, dense or sparse). With "none" the
   bonus is r_hat itself, about 1 % of the +-100 task reward: the literal r_ext + w * r_int.
   The external reward itself is never rescaled, so methods without the bonus train exactly
-  as before.
+  as before. The agent gives no bonus before `learning_starts` (off_policy.py): the modules
+  are untrained then, and the normalisers' first estimates, from a few steps of returns,
+  would inflate the first bonuses many times over.
 - Episodic or not (`IntrinsicConfig.episodic`). Episodic: the module returns restart at
   every episode end, and the agent's targets cut the bonus at terminals like the external
   reward (the paper's "intrinsic rewards stop accumulating at episode end"). Non-episodic

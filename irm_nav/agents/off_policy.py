@@ -180,6 +180,9 @@ class OffPolicyAgent:
         bonus = weighted = jp.zeros(self.num_envs)
         if self.intrinsic is not None:
             bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, intrinsic_hyper(h))
+            # no bonus before learning starts: the modules are untrained, and the normalisers,
+            # whose first estimates come from a few steps of returns, warm up meanwhile
+            bonus = jp.where(state.env_steps >= cfg.learning_starts, bonus, 0.0)
             weight = self.intrinsic_weight(h, state.env_steps)
             weighted = weight * bonus
             metrics["intrinsic/weight"] = weight
