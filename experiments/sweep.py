@@ -117,7 +117,9 @@ CURVES = {
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
     name: str = "table1"  # results go to <out>/<name>/
-    methods: tuple[Method, ...] = METHODS  # in the paper's Table 1 order; planner, dwa, random: reference rows
+    # in the paper's Table 1 order; planner, dwa, random: reference rows; method:field=value;...
+    # is an arm of a method with fields of its own (td3:policy_delay=1)
+    methods: tuple[str, ...] = METHODS
     seeds: int = 5  # seeds seed, seed + 1, ... (the `seed` training field, 0 unless set)
     scenes: tuple[str, ...] = ("static_maze",)
     reward_modes: tuple[RewardMode, ...] = ("dense", "sparse")
@@ -140,6 +142,8 @@ class SweepConfig:
         for name in ("methods", "scenes", "reward_modes"):
             values = getattr(self, name)
             require(len(values) >= 1 and len(set(values)) == len(values), f"{name} must list distinct values, got {values}")
+        for spec in self.methods:
+            parse_method(spec)
         for scene in self.scenes:
             require(scene in envs.names(), f"unknown scene {scene!r}; choose one of: {', '.join(envs.names())}")
         require(len(set(self.eval_scenes)) == len(self.eval_scenes), f"eval_scenes lists a scene twice: {self.eval_scenes}")
@@ -165,6 +169,17 @@ class SweepConfig:
         return self.devices or jax.local_device_count()
 
 
+def parse_method(spec: str) -> tuple[str, dict[str, str]]:
+    """(method, its own fields) of a METHODS entry: `name` or `name:field=value;field=value`."""
+    name, _, fields = spec.partition(":")
+    choices = typing.get_args(Method)
+    require(name in choices, f"methods={name!r} is not valid; choose one of: {', '.join(map(repr, choices))}")
+    items = [item for item in fields.split(";") if item] if fields else []
+    require(all("=" in item for item in items), f"method {spec!r} must be name or name:field=value;field=value")
+    require(not (items and name in baselines.NAMES), f"method {spec!r}: the reference policies take no fields")
+    return name, dict(item.split("=", 1) for item in items)
+
+
 class Cell(NamedTuple):
     id: str  # file stem under cells/
     method: str
@@ -187,7 +202,8 @@ def plan(sweep: SweepConfig) -> list[list[Cell]]:
     static_axes = {k: v for k, v in axes.items() if k not in Hyper._fields}
     hyper_axes = {k: v for k, v in axes.items() if k in Hyper._fields}
     programs = []
-    for scene, reward_mode, method in itertools.product(sweep.scenes, sweep.reward_modes, sweep.methods):
+    for scene, reward_mode, spec in itertools.product(sweep.scenes, sweep.reward_modes, sweep.methods):
+        method, own = parse_method(spec)
         if method in baselines.NAMES:  # nothing to train: one cell, tested with the sweep's settings
             config = _train_config(sweep, "td3", scene, reward_mode, fixed)
             programs.append([Cell(f"{scene}-{reward_mode}-{method}", method, scene, reward_mode, (), config)])
@@ -195,7 +211,7 @@ def plan(sweep: SweepConfig) -> list[list[Cell]]:
         for static in _combinations(static_axes):
             program = []
             for hyper in _combinations(hyper_axes):
-                values = static + hyper
+                values = tuple(own.items()) + static + hyper
                 config = _train_config(sweep, method, scene, reward_mode, {**fixed, **dict(values)})
                 stem = "-".join([scene, reward_mode, method, *(f"{k}={v}" for k, v in values)])
                 program.append(Cell(re.sub(r"[^\w.=-]", "_", stem), method, scene, reward_mode, values, config))

@@ -153,7 +153,7 @@ def test_the_next_program_compiles_while_one_trains(tmp_path, monkeypatch):
 
 
 def reported_cell(method, values, seeds, success, detour_timeouts, goals_per_call=((0, 0),)):
-    per_seed = [{"success_rate": sr, "collision_rate": 0.0, "ass": 10.0, "cs": None, "timeouts": 5, "spl": 0.5,
+    per_seed = [{"episodes": 40, "success_rate": sr, "collision_rate": 0.0, "ass": 10.0, "cs": None, "timeouts": 5, "spl": 0.5,
                  "detour": {"episodes": 20, "success_rate": 0.5, "timeouts": t}} for sr, t in zip(success, detour_timeouts)]
     return {"method": method, "values": values, "seeds": seeds, "per_seed": per_seed,
             "curves": {"env_steps": [1000 * (i + 1) for i in range(len(goals_per_call[0]))], "goals": [list(g) for g in goals_per_call]}}
@@ -178,3 +178,17 @@ def test_paired_differences_and_exploration_against_a_hand_computation():
     assert sweep_report.first_goals(other) == [3000.0, 3000.0, pytest.approx(float("nan"), nan_ok=True)]
     e = sweep_report.exploration(other)
     assert (e["seeds_with_goals"], e["seeds_reached"], e["first_goals_median"]) == (2, 3, 3000.0)
+
+
+def test_method_arms_and_reference_rows_are_cells_of_their_own():
+    config = sweep.parse_args(["--quick", "METHODS=td3,td3:policy_delay=1,ddpg:policy_delay=2;tau=0.01,planner", "REWARDS=dense"])
+    cells = [program[0] for program in sweep.plan(config)]
+    assert [c.id for c in cells] == ["static_maze-dense-td3", "static_maze-dense-td3-policy_delay=1",
+                                     "static_maze-dense-ddpg-policy_delay=2-tau=0.01", "static_maze-dense-planner"]
+    assert [c.config.policy_delay for c in cells[:3]] == [None, 1, 2] and cells[2].config.tau == 0.01
+    assert cells[1].values == (("policy_delay", "1"),) and cells[3].values == ()
+    assert sweep.seeds_of(config, cells[3].config, "planner") == [0]  # deterministic: one run
+    for argv, message in [(["METHODS=td3:policy_delay"], "must be name or name:field=value;field=value"),
+                          (["METHODS=dwa:tau=1"], "the reference policies take no fields")]:
+        with pytest.raises(Exception, match=message):
+            sweep.parse_args(argv)
