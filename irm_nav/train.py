@@ -175,12 +175,13 @@ class TrainConfig:
 PRESETS: dict[str, dict] = {
     # thousands of environments on one GPU (the defaults above)
     "gpu": {},
-    # a few minutes on a 2-core CPU, still learning
+    # under 10 minutes on a 2-core CPU, compiling included: few environments, small networks,
+    # many cheap updates (one per 4 env steps); docs/TRAINING.md has the measurements
     "cpu": dict(
-        total_env_steps=300_000, num_envs=64, batch_size=256, updates_per_step=1, buffer_size=200_000,
-        learning_starts=10_000, hidden=(256, 256), actor_lr=1e-3, critic_lr=1e-3, intrinsic_lr=1e-3,
-        expl_noise_decay_steps=150_000, intrinsic_hidden=(128, 128), iterations_per_call=200,
-        eval_episodes=200, eval_every_calls=5,
+        total_env_steps=480_000, num_envs=16, batch_size=128, updates_per_step=4, buffer_size=200_000,
+        learning_starts=10_000, hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3, intrinsic_lr=1e-3,
+        expl_noise_decay_steps=300_000, intrinsic_hidden=(64, 64), iterations_per_call=500,
+        eval_episodes=200, eval_every_calls=20,
     ),
     # the lineage's setting: one environment, batch 40, one update per environment step
     "paper": dict(
@@ -397,9 +398,13 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         print(f"resumed {run_dir} after call {calls_done} ({int(state.env_steps):,} env steps)")
     chunk = jax.jit(trainer.chunk, donate_argnums=0).lower(_specs(state)).compile()
     startup_s = time.perf_counter() - t_start  # the env and agent built, init run, the call compiled
-    test_set = make_test_set(trainer)
+
+    def prepare_test(specs):  # the test pairs' shortest paths and the test program, while training starts
+        test_set = make_test_set(trainer)
+        return test_set, make_evaluate(trainer, test_set).lower(specs).compile()
+
     compiler = ThreadPoolExecutor(max_workers=1)
-    evaluate_later = compiler.submit(lambda specs: make_evaluate(trainer, test_set).lower(specs).compile(), _specs(state))
+    evaluate_later = compiler.submit(prepare_test, _specs(state))
     logger = Logger(run_dir, enabled=primary, resume_after=int(state.env_steps) if calls_done else None)
     bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not (progress and primary), unit="call", dynamic_ncols=True)
     last_save = time.perf_counter()
@@ -409,7 +414,7 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
     def evaluate(state):
         nonlocal waited_s
         t0 = time.perf_counter()
-        program = evaluate_later.result()  # compiled meanwhile; a wait for it counts as compile time
+        test_set, program = evaluate_later.result()  # prepared meanwhile; a wait for it counts as startup
         waited_s += time.perf_counter() - t0
         return summarize_test(jax.device_get(program(state)), test_set)
 
@@ -531,6 +536,9 @@ def main(argv: list[str]) -> None:
         print(f"{config.algo} on {config.env}: {config.num_envs} envs, {config.total_env_steps:,} env steps, "
               f"device {jax.devices()[0].platform}", flush=True)
         run(config, **options)
+        if jax.default_backend() == "cpu":
+            print("to go further: a longer run here (STEPS=1000000 reaches about 90 % in twice the time), or on a GPU "
+                  "the same `make train ENV=static_maze`, which there trains the gpu preset (4,096 environments; docs/TRAINING.md)")
     except (ConfigError, TrainingDiverged, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         raise SystemExit(2) from None
