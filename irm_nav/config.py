@@ -1,13 +1,18 @@
-"""Typed, validated configuration: frozen dataclasses, overrides by name, KEY=VALUE command lines.
+"""Typed, validated configuration: frozen dataclasses, nested groups, overrides by name.
 
-A config class lists its fields with types and defaults and may define `check()`, which
-raises `ConfigError` for values out of range. `replace_checked` applies overrides with a
-one-line error for unknown fields, wrong types and bad choices, before anything compiles.
+A config class lists its fields with types, defaults and a trailing comment each (the
+--help text), and may define `check()`, which raises `ConfigError` for values out of range.
+A field may itself be a config (a group: `TrainConfig.learner`). `replace_checked` applies
+overrides, by name or by dotted path into groups ("learner.batch_size"), or a dict for a
+whole group, with a one-line error for unknown fields, wrong types and bad choices, before
+anything compiles. `to_dict` / `from_dict` turn a config into JSON-ready dicts and back.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
+import re
 import types
 import typing
 from typing import Any, Literal, get_args, get_origin
@@ -18,21 +23,76 @@ class ConfigError(ValueError):
 
 
 def replace_checked(config, **overrides):
-    """Returns `config` with `overrides` applied, each type-checked; then runs `config.check()`."""
+    """Returns `config` with `overrides` applied, each type-checked; then runs `check()` of
+    every config it changed. Keys are field names, or dotted paths into groups; a group's
+    value may be a dict of its own overrides or a config of its type."""
+    nested: dict[str, dict] = {}
+    direct = {}
+    for key, value in overrides.items():
+        head, dot, rest = key.partition(".")
+        if dot:
+            nested.setdefault(head, {})[rest] = value
+        elif isinstance(value, dict) and _is_config_field(config, head):
+            nested.setdefault(head, {}).update(value)
+        else:
+            direct[key] = value
     fields = {f.name: f for f in dataclasses.fields(config)}
     hints = typing.get_type_hints(type(config))
     cleaned = {}
-    for name, value in overrides.items():
+    for name, value in direct.items():
         if name not in fields:
-            raise ConfigError(
-                f"unknown field {name!r} for {type(config).__name__}; valid fields: {', '.join(sorted(fields))}"
-            )
+            raise ConfigError(f"unknown field {name!r} for {type(config).__name__}; valid fields: {', '.join(sorted(fields))}")
         cleaned[name] = coerce(name, value, hints[name])
+    for name, group in nested.items():
+        if name not in fields or not dataclasses.is_dataclass(getattr(config, name)):
+            groups = [f for f in fields if dataclasses.is_dataclass(getattr(config, f))]
+            raise ConfigError(f"{name!r} is not a group of {type(config).__name__}; groups: {', '.join(groups)}")
+        base = cleaned.get(name, getattr(config, name))
+        cleaned[name] = _prefixed(name, lambda: replace_checked(base, **group))
     new = dataclasses.replace(config, **cleaned)
     check = getattr(new, "check", None)
     if check is not None:
         check()
     return new
+
+
+def _is_config_field(config, name: str) -> bool:
+    return dataclasses.is_dataclass(config) and name in {f.name for f in dataclasses.fields(config)} and dataclasses.is_dataclass(getattr(config, name))
+
+
+def _prefixed(group: str, build):
+    """Runs `build`, naming the group in an unknown-field error (`learner.batch_sise`)."""
+    try:
+        return build()
+    except ConfigError as error:
+        text = str(error)
+        if text.startswith("unknown field '"):
+            text = text.replace("unknown field '", f"unknown field '{group}.", 1)
+        raise ConfigError(text) from None
+
+
+def to_dict(config) -> dict:
+    """A config as nested dicts (groups) of JSON values (tuples as lists)."""
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        out[f.name] = to_dict(value) if dataclasses.is_dataclass(value) else list(value) if isinstance(value, tuple) else value
+    return out
+
+
+def from_dict(config, data: dict, ignore: tuple[str, ...] = ()):
+    """`config` with the values of `data` (as `to_dict` writes them) applied; keys that are
+    not fields (a file of an older version) are left out, as are `ignore`."""
+    names = {f.name for f in dataclasses.fields(config)}
+    overrides = {}
+    for key, value in data.items():
+        if key not in names or key in ignore:
+            continue
+        if isinstance(value, dict) and dataclasses.is_dataclass(getattr(config, key)):
+            overrides[key] = from_dict(getattr(config, key), value)
+        else:
+            overrides[key] = tuple(value) if isinstance(value, list) else value
+    return replace_checked(config, **overrides)
 
 
 def coerce(name: str, value: Any, hint) -> Any:
@@ -81,6 +141,10 @@ def coerce(name: str, value: Any, hint) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{name} must be a string, got {value!r}")
         return value
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        if not isinstance(value, hint):
+            raise ConfigError(f"{name} must be a {hint.__name__}, got {value!r}")
+        return value
     raise TypeError(f"unsupported config type {hint} for {name}")
 
 
@@ -113,12 +177,39 @@ def parse_key_values(argv: list[str]) -> dict[str, str]:
     return out
 
 
-def describe(config) -> str:
-    """One line per field: name, type and default (for --help)."""
+def describe(config, prefix: str = "") -> str:
+    """One line per field: its name (dotted into groups), type, default and comment (for --help)."""
     hints = typing.get_type_hints(type(config))
+    notes = field_comments(type(config))
     lines = []
     for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            heading = notes.get(f.name, "")
+            lines.append(f"  {prefix}{f.name}.*{'  ' + heading if heading else ''}")
+            lines.append(describe(value, f"{prefix}{f.name}."))
+            continue
         hint = hints[f.name]
         kind = "|".join(map(repr, get_args(hint))) if get_origin(hint) is Literal else getattr(hint, "__name__", str(hint))
-        lines.append(f"  {f.name:<24} {kind:<28} default {getattr(config, f.name)!r}")
+        note = notes.get(f.name, "")
+        lines.append(f"  {prefix + f.name:<34} {kind:<24} default {value!r}" + (f"  # {note}" if note else ""))
     return "\n".join(lines)
+
+
+def field_comments(cls) -> dict[str, str]:
+    """The trailing comment of each field's line in the source of `cls` and its bases: the
+    field's documentation."""
+    notes: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            source = inspect.getsource(klass).splitlines()
+        except (OSError, TypeError):
+            continue
+        names = {f.name for f in dataclasses.fields(klass)}
+        for line in source:
+            match = re.match(r"\s+(\w+)\s*:[^#]*#\s*(.*)$", line)
+            if match and match.group(1) in names:
+                notes[match.group(1)] = match.group(2).strip()
+    return notes

@@ -1,18 +1,18 @@
 """Training on several devices with jax.sharding: environments split over the devices of a
 mesh (data parallel), or independent runs split over them (seeds across devices).
 
-Environments across devices (`TrainConfig.devices` = n > 1, which `train.make_train`
-hands to `data_parallel`). Each device steps num_envs / n environments into its own
+Environments across devices (`TrainConfig.devices` = n > 1, which
+`irm_nav.training.make.make_train` hands to `data_parallel`). Each device steps num_envs / n environments into its own
 replay shard of buffer_size / n, samples batch_size / n from it, and the agents average
 their gradients and statistics over the mesh axis ENVS (`irm_nav.collectives`), so the
 parameters start from the same key and stay equal on every device, and each update
 follows the gradient of a batch of batch_size. Every function of the trainer is a
 `jax.shard_map` of one device's function. In the global view, the leaves each device
-holds its own of (`agent.device_local`: environments, episodes, n-step windows, replay
+holds its own of (`agent.per_device`: environments, episodes, n-step windows, replay
 shards) are stacked on a leading axis of size n split over the mesh, P(ENVS); the rest
 (parameters, optimiser states, normalisers, counters, keys) are replicated, P(), so
 `state.learner`, `state.env_steps` and `agent.policy(state)` read as on one device, and
-`train.run`, evaluation and checkpoints work unchanged.
+the training loop, evaluation and checkpoints work unchanged.
 
 What equals what. A run on n devices is not the one-device run of num_envs environments:
 its replay is n shards, each sampled on its own device (one buffer sampled across devices
@@ -46,8 +46,9 @@ from jax import numpy as jp
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from irm_nav import train
 from irm_nav.config import ConfigError
+from irm_nav.training.config import TrainConfig
+from irm_nav.training.trainer import Trainer, device_trainer
 
 ENVS = "envs"  # the mesh axis of data-parallel training
 RUNS = "runs"  # the mesh axis of runs across devices
@@ -58,24 +59,24 @@ def mesh(devices: list, axis: str) -> Mesh:
     return Mesh(np.array(devices), (axis,))
 
 
-def data_parallel(config: train.TrainConfig, env, simulate: bool = False) -> train.Trainer:
+def data_parallel(config: TrainConfig, env, simulate: bool = False) -> Trainer:
     """The trainer of `config` over `config.devices` devices (environments and replay split).
     `simulate`: the same shards as a vmap on one device, no mesh (the tests' reference)."""
     n = config.devices
     if not simulate and n > jax.device_count():
         raise ConfigError(f"devices={n} but JAX sees {jax.device_count()} device(s) ({jax.devices()[0].platform}); set devices to at most that")
-    local = train.make_train(config, env, axis_name=ENVS)
-    hyper = train.hyper_from_config(config)
+    local = device_trainer(config, env, axis_name=ENVS)
+    hyper = config.hyper()
     shapes = jax.eval_shape(jax.vmap(local.init, in_axes=None, axis_size=n, axis_name=ENVS), jax.random.PRNGKey(0), hyper)
-    split = local.agent.device_local(shapes)  # True: one block per device; False: replicated
+    split = local.agent.per_device(shapes)  # True: one block per device; False: replicated
     over_devices = _simulated(n) if simulate else _sharded(mesh(jax.devices()[:n], ENVS))
     init = over_devices(local.init, (False, False), split)
-    chunk = over_devices(local.chunk, (split,), (split, False))
+    interval = over_devices(local.interval, (split,), (split, False))
     whole = over_devices(local.train, (False, False), (split, False))
     return local._replace(
-        init=lambda key, hyper=None: init(key, train.hyper_from_config(config) if hyper is None else hyper),
-        chunk=chunk,
-        train=lambda key, hyper=None: whole(key, train.hyper_from_config(config) if hyper is None else hyper),
+        init=lambda key, hyper=None: init(key, config.hyper() if hyper is None else hyper),
+        interval=interval,
+        train=lambda key, hyper=None: whole(key, config.hyper() if hyper is None else hyper),
     )
 
 
@@ -116,12 +117,12 @@ class Runs(NamedTuple):
     """The sweep's programs over R runs, compiled."""
 
     init: Callable  # (keys, hypers) -> the state of every run
-    chunk: Callable  # state -> (state, metrics of the R runs)
+    interval: Callable  # state -> (state, metrics of the R runs): one logging interval
     evaluate: Callable  # state -> test episodes of the R runs
 
 
-def compile_runs(trainer: train.Trainer, evaluate: Callable, keys: jax.Array, hypers, devices: int = 1) -> Runs:
-    """`trainer.init`, `trainer.chunk` and `evaluate` (state -> episodes) vmapped over the
+def compile_runs(trainer: Trainer, evaluate: Callable, keys: jax.Array, hypers, devices: int = 1) -> Runs:
+    """`trainer.init`, `trainer.interval` and `evaluate` (state -> episodes) vmapped over the
     runs of `keys` and `hypers` (leading axis R) and compiled ahead. With devices > 1 the
     runs are split over that many local devices (seeds across devices); they are padded to
     a multiple of `devices` with copies of the first run, whose results are dropped, so
@@ -138,18 +139,18 @@ def compile_runs(trainer: train.Trainer, evaluate: Callable, keys: jax.Array, hy
             keys, hypers = jax.tree.map(lambda x: jp.concatenate([x, jp.repeat(x[:1], padded - count, axis=0)]), (keys, hypers))
         return jax.vmap(trainer.init)(keys, hypers)
 
-    def chunk(state):
-        state, metrics = jax.vmap(trainer.chunk)(state)
+    def interval(state):
+        state, metrics = jax.vmap(trainer.interval)(state)
         return state, first(metrics)
 
     init = jax.jit(init, **split_runs).lower(keys, hypers).compile()
-    # the other programs take the state as init leaves it and chunk gives it back the same
+    # the other programs take the state as init leaves it and interval gives it back the same
     # way: placement is pinned, not left to propagation, for every leaf (mjx.Data's
     # zero-size ones too), whether the runs are split or a data-parallel trainer splits
     # the environments
     state = init.out_info  # shapes with their shardings
     return Runs(
         init,
-        jax.jit(chunk, donate_argnums=0, out_shardings=(init.output_shardings, None)).lower(state).compile(),
+        jax.jit(interval, donate_argnums=0, out_shardings=(init.output_shardings, None)).lower(state).compile(),
         jax.jit(lambda state: first(jax.vmap(evaluate)(state))).lower(state).compile(),
     )

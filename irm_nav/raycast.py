@@ -71,7 +71,7 @@ def make_scene(model: mujoco.MjModel, geomgroup: Sequence[int], bodyexclude: Seq
             name = model.geom(g).name or f"geom {g}"
             kind = mujoco.mjtGeom(int(model.geom_type[g])).name.removeprefix("mjGEOM_").lower()
             raise ValueError(
-                f"lidar-visible geom {name!r} is a {kind}; the batched lidar supports {', '.join(SUPPORTED.values())}"
+                f"lidar-visible geom {name!r} is a {kind}; the lidar's caster supports {', '.join(SUPPORTED.values())}"
                 " (put it in another geom group, or use lidar_impl=mjx)"
             )
     static = model.body_weldid[model.geom_bodyid] == 0
@@ -110,18 +110,18 @@ def cast(
     origin: jp.ndarray,
     directions: jp.ndarray,
     unroll_max: int = UNROLL_MAX,
-    level: bool = False,
+    horizontal: bool = False,
 ) -> jp.ndarray:
     """Distance (B,) along each unit world-frame ray (B, 3) from `origin` (3,) to the nearest
     visible geom; inf where a ray hits nothing. `geom_xpos` / `geom_xmat` are mjx.Data's,
     read only for geoms that move. Types with more than `unroll_max` geoms are broadcast.
 
-    `level=True` promises horizontal rays (a planar robot's lidar: its z direction is exactly
+    `horizontal=True` promises horizontal rays (a planar robot's lidar: its z direction is exactly
     0) and ignores directions[:, 2]: the 0 is then known when the program is traced, and the
     z slab of an upright static box becomes one test of the origin's height per box, not one
     per beam."""
     nearest = jp.full(directions.shape[:-1], jp.inf, directions.dtype)
-    d = (directions[:, 0], directions[:, 1], 0.0 if level else directions[:, 2])
+    d = (directions[:, 0], directions[:, 1], 0.0 if horizontal else directions[:, 2])
     for s in scene.sets:
         intersect, moving = _INTERSECT[s.kind], s.ids[len(s.static_pos) :]
         if len(s.ids) <= unroll_max:
@@ -132,7 +132,7 @@ def cast(
                 nearest = jp.minimum(nearest, intersect(tuple(float(h) for h in size), pnt, _into_frame(mat, d)))
         else:
             # numpy while every geom is static, so that zero columns of the rotations (and the
-            # z slab of level rays) drop out, as when unrolled
+            # z slab of horizontal rays) drop out, as when unrolled
             pos, mat = s.static_pos, s.static_mat
             if len(moving):
                 pos = jp.concatenate([pos, geom_xpos[moving]])

@@ -2,7 +2,8 @@
 
 A caster, `(data, origin, directions) -> distances`, is the one piece that knows how rays
 meet geoms; beam layout, noise and pooling are independent of it. Two casters give the
-same answer: `batched` (irm_nav.raycast, the default) and `mjx` (vmapped `mjx.ray`, kept as
+same answer: `unrolled` and `broadcast` (irm_nav.raycast; unrolled, the default, casts a
+scene's few static geoms of a type one by one, broadcast tests them all together) and `mjx` (vmapped `mjx.ray`, kept as
 the reference and as the oracle of the tests).
 """
 
@@ -51,21 +52,21 @@ def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_st
 
 
 Caster = Callable[[mjx.Data, jp.ndarray, jp.ndarray], jp.ndarray]
-LidarImpl = Literal["batched", "broadcast", "mjx"]
+LidarImpl = Literal["unrolled", "broadcast", "mjx"]
 LIDAR_IMPLS = get_args(LidarImpl)
 
 
 def make_caster(
-    impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[int] = (), mjx_model: mjx.Model | None = None, level: bool = False
+    impl: LidarImpl, model: mujoco.MjModel, bodyexclude: Sequence[int] = (), mjx_model: mjx.Model | None = None, horizontal: bool = False
 ) -> Caster:
     """A caster of unit world-frame rays (B, 3) from one origin (3,): distance to the nearest
     obstacle in LIDAR_GEOMGROUP, not on an excluded body; inf where a ray hits nothing.
     `mjx_model` (the mjx path's model) is put on the device from `model` if not given.
-    `level`: the rays are horizontal (see raycast.cast; the mjx caster needs no promise)."""
-    if impl in ("batched", "broadcast"):
+    `horizontal`: the rays have no z component (see raycast.cast; the mjx caster needs no promise)."""
+    if impl in ("unrolled", "broadcast"):
         scene = raycast.make_scene(model, LIDAR_GEOMGROUP, bodyexclude)
-        unroll_max = raycast.UNROLL_MAX if impl == "batched" else 0
-        return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions, unroll_max, level)
+        unroll_max = raycast.UNROLL_MAX if impl == "unrolled" else 0
+        return lambda data, origin, directions: raycast.cast(scene, data.geom_xpos, data.geom_xmat, origin, directions, unroll_max, horizontal)
     if impl == "mjx":
         mjx_model = mjx.put_model(model) if mjx_model is None else mjx_model
 

@@ -1,11 +1,11 @@
 """Time to result: train to a target held-out success, per seed, and test the result.
 
-For each seed, `train.run` trains with evaluations every `eval_every_calls` on a
-validation set (`VALIDATION_SEED`'s start/goal pairs, `validation_episodes` of them) and
+For each seed, the training loop trains with evaluations every `eval.every_calls` on a
+validation set (`VALIDATION_SEED`'s start/goal pairs, `eval.episodes` of them) and
 stops at the first evaluation whose success reaches the target. Stopping on the test pairs
 themselves would pick the luckiest evaluation; on a separate validation set it does not, so
 the policy it stops at is then tested on the usual test set (eval_seed's pairs,
-`test_episodes` of them, as `experiments.evaluate` does). Per seed: wall-clock to the
+`test_episodes` of them, as `python -m experiments.evaluate` does). Per seed: wall-clock to the
 target with and without the startup (env, compiling or loading the programs), env steps
 and gradient updates used, and the test's SR / CR / timeouts. The headline is the median
 over the seeds. A seed that never reaches the target within its budget counts as not
@@ -20,49 +20,53 @@ from pathlib import Path
 
 import jax
 
-from irm_nav import records, train
+from irm_nav import records
 from irm_nav.checkpoint import Checkpointer
 from irm_nav.config import replace_checked
+from irm_nav.training.config import TrainConfig, config_to_json
+from irm_nav.training.loop import run
+from irm_nav.training.make import make_train
+from irm_nav.training.trainer import make_evaluate, make_test_set, summarize_test
 
 VALIDATION_SEED = 3_000_017  # a third seed: neither training's nor the test pairs'
 
 
-def measure_seed(config: train.TrainConfig, out: Path, test_episodes: int, progress: bool = True) -> dict:
-    """Trains one seed to `config.target_success` on the validation pairs, tests the policy
-    it stopped at on the test pairs; one row."""
-    test_seed = config.eval_seed
-    run = train.run(replace_checked(config, eval_seed=VALIDATION_SEED), out=out, progress=progress)
-    trainer = train.make_train(config)
+def measure_seed(config: TrainConfig, out: Path, test_episodes: int, progress: bool = True) -> dict:
+    """Trains one seed to `config.eval.target_success` on the validation pairs, tests the
+    policy it stopped at on the test pairs; one row."""
+    test_seed = config.eval.seed
+    result = run(replace_checked(config, **{"eval.seed": VALIDATION_SEED}), out=out, progress=progress)
+    trainer = make_train(config)
     template = jax.eval_shape(trainer.init, jax.random.PRNGKey(config.seed))
-    checkpointer = Checkpointer(Path(run["run"]))
+    checkpointer = Checkpointer(Path(result["run"]))
     state = checkpointer.restore(template)
     checkpointer.close()
-    trainer = trainer._replace(config=replace_checked(config, eval_seed=test_seed, eval_episodes=test_episodes))
-    test_set = train.make_test_set(trainer)
-    test = train.summarize_test(jax.device_get(train.make_evaluate(trainer, test_set)(state)), test_set)
-    reached = run["time_to_target_s"] is not None
-    startup = run["compile"]["startup_s"]
+    trainer = trainer._replace(config=replace_checked(config, eval={"seed": test_seed, "episodes": test_episodes}))
+    test_set = make_test_set(trainer)
+    test = summarize_test(jax.device_get(make_evaluate(trainer, test_set)(state)), test_set)
+    reached = result["time_to_target_s"] is not None
+    startup = result["compile"]["startup_s"]
     return {
         "seed": config.seed,
         "reached": reached,
-        "time_to_target_s": run["time_to_target_s"] if reached else None,
-        "time_to_target_without_startup_s": run["time_to_target_s"] - startup if reached else None,
-        "wall_s": run["wall_s"],
+        "time_to_target_s": result["time_to_target_s"] if reached else None,
+        "time_to_target_without_startup_s": result["time_to_target_s"] - startup if reached else None,
+        "wall_s": result["wall_s"],
         "startup_s": startup,
-        "programs_from_cache": run["compile"]["from_cache"],
-        "env_steps": run["env_steps"],
-        "updates": run["updates"],
-        "validation_success": run["eval"]["success_rate"],
+        "programs_from_cache": result["compile"]["from_cache"],
+        "env_steps": result["env_steps"],
+        "updates": result["updates"],
+        "validation_success": result["eval"]["success_rate"],
         "test": {k: test[k] for k in ("episodes", "success_rate", "collision_rate", "timeouts", "successes", "collisions")},
         "test_detour": {k: test["detour"][k] for k in ("episodes", "success_rate", "timeouts")},
     }
 
 
-def measure(config: train.TrainConfig, seeds: int, out: Path, test_episodes: int = 1000, progress: bool = True) -> dict:
+def measure(config: TrainConfig, seeds: int, out: Path, test_episodes: int = 1000, progress: bool = True) -> dict:
     """Every seed's row and the medians; written to out/time_to_result.json as it goes."""
     out = Path(out)
-    result = {"config": train.config_to_json(config), "target": config.target_success, "validation_seed": VALIDATION_SEED,
-              "test_seed": config.eval_seed, "test_episodes": test_episodes, "device": records.device(), "versions": records.versions(),
+    result = {"config": config_to_json(config), "target": config.eval.target_success, "validation_seed": VALIDATION_SEED,
+              "test_seed": config.eval.seed, "test_episodes": test_episodes, "device": records.device(), "versions": records.versions(),
               "seeds": []}
     t0 = time.perf_counter()
     for seed in range(config.seed, config.seed + seeds):

@@ -16,8 +16,10 @@ import pytest
 from jax import numpy as jp
 from mujoco import mjx
 
-from experiments import sweep
-from irm_nav import envs, train
+from irm_nav import envs
+from irm_nav.tools import sweep
+from irm_nav.training.config import TrainConfig, make_config, run_name
+from irm_nav.training.loop import run
 
 # Identical programs built by different tests (each training run rebuilds its step) compile
 # once. One cache for the whole run: the pytest-xdist workers of `make test`, the 4-device
@@ -85,13 +87,13 @@ def to_mujoco(env: envs.NavEnv, data) -> mujoco.MjData:
 
 
 # The training tests' runs: the empty arena, 1,600 env steps (two calls of the test preset).
-TINY = dict(env="empty", total_env_steps=1_600, env_overrides=("max_steps=60",))
+TINY = {"env_name": "empty", "total_env_steps": 1_600, "env.max_steps": 60}
 
 
-def tiny_run_config(**overrides) -> train.TrainConfig:
+def tiny_run_config(**overrides) -> TrainConfig:
     """TINY irm_td3, a checkpoint after each call, updates from the second call on
     (learning_starts is one step past the first)."""
-    return train.make_config("test", **TINY, checkpoint_every_s=0.0, eval_every_calls=0, learning_starts=801, **overrides)
+    return make_config("test", **TINY, checkpoint_every_s=0.0, **{"eval.every_calls": 0, "learner.learning_starts": 801, **overrides})
 
 
 @pytest.fixture(scope="session")
@@ -101,16 +103,16 @@ def tiny_run(tmp_path_factory):
     compares a killed and resumed one with."""
     config = tiny_run_config()
     out = tmp_path_factory.mktemp("runs")
-    train.run(config, out=out, progress=False)
-    return out / train.run_name(config), config
+    run(config, out=out, progress=False)
+    return out / run_name(config), config
 
 
 # The small sweep of tests/test_sweep.py, which tests/test_ray_sweep.py runs again on Ray
 # and compares cell by cell: one program, td3 with two actor learning rates x 2 seeds,
 # vmapped together, also tested on held-out mazes.
-SMALL_SWEEP = ["--quick", "NAME=ci", "METHODS=td3", "SCENES=empty", "actor_lr=0.001|0.003", "env.max_steps=30",
+SMALL_SWEEP = ["--quick", "NAME=ci", "METHODS=td3", "SCENES=empty", "learner.actor_lr=0.001|0.003", "env.max_steps=30",
                "STEPS=800", "EPISODES=12", "TRACE=2", "BOOTSTRAP=100", "EVAL_SCENES=procedural_maze:test"]
-SMALL_SWEEP_CELLS = ["empty-dense-td3-actor_lr=0.001", "empty-dense-td3-actor_lr=0.003"]
+SMALL_SWEEP_CELLS = ["empty-dense-td3-learner.actor_lr=0.001", "empty-dense-td3-learner.actor_lr=0.003"]
 
 
 class SweepRun(NamedTuple):

@@ -11,18 +11,21 @@ import pytest
 from jax import numpy as jp
 from jax.sharding import PartitionSpec as P
 
-from irm_nav import distributed, train
+from irm_nav import distributed
 from irm_nav.checkpoint import Checkpointer
+from irm_nav.training.config import TrainConfig, make_config
+from irm_nav.training.make import make_train
+from irm_nav.training.trainer import env_steps_per_call
 from tests.point_env import PointGoal
 
 DEVICES = 4
 # 16 environments (4 per device), batches of 32 (8 per device) from iteration 4 on, 2 calls
-SMALL = dict(num_envs=16, batch_size=32, learning_starts=64, iterations_per_call=10, devices=DEVICES)
+SMALL = {"num_envs": 16, "learner.batch_size": 32, "learner.learning_starts": 64, "iterations_per_call": 10, "devices": DEVICES}
 
 
-def config(algo: str) -> train.TrainConfig:
+def config(algo: str) -> TrainConfig:
     steps = SMALL["num_envs"] * SMALL["iterations_per_call"] * (5 if algo == "a3c" else 1) * 2
-    return train.make_config("test", algo=algo, total_env_steps=steps, **SMALL)
+    return make_config("test", algo=algo, total_env_steps=steps, **SMALL)
 
 
 def assert_trees_close(a, b):
@@ -34,7 +37,7 @@ def assert_trees_close(a, b):
 def sharded_and_simulated(request):
     """(trainer, final state and metrics on 4 devices, the same 4 shards vmapped on one device)."""
     cfg = config(request.param)
-    trainer = train.make_train(cfg, PointGoal())
+    trainer = make_train(cfg, PointGoal())
     simulated = distributed.data_parallel(cfg, trainer.env, simulate=True)
     key = jax.random.PRNGKey(7)
     return trainer, jax.jit(trainer.train)(key), jax.jit(simulated.train)(key)
@@ -48,9 +51,9 @@ def test_a_run_on_four_devices_equals_its_four_shards_simulated_on_one(sharded_a
     trainer, (state, metrics), (reference, reference_metrics) = sharded_and_simulated
     assert_trees_close(state, reference)  # parameters, optimiser states, environments, replay shards
     assert_trees_close(metrics, reference_metrics)
-    assert int(state.env_steps) == trainer.num_calls * train.steps_per_call(trainer.config)
+    assert int(state.env_steps) == trainer.num_calls * env_steps_per_call(trainer.config)
     assert float(jp.sum(metrics["count/updates"])) > 0
-    assert np.all(np.asarray(metrics["count/env_steps"]) == train.steps_per_call(trainer.config))  # all devices' steps counted
+    assert np.all(np.asarray(metrics["count/env_steps"]) == env_steps_per_call(trainer.config))  # all devices' steps counted
     assert {d for x in jax.tree.leaves(reference) for d in x.devices()} == {jax.devices()[0]}  # the reference ran on one device
 
 
@@ -60,7 +63,7 @@ def test_environments_are_split_over_the_devices_and_parameters_replicated(shard
     assert obs.shape[:2] == (DEVICES, trainer.config.num_envs // DEVICES)
     assert obs.sharding.spec == P(distributed.ENVS) and len(obs.sharding.device_set) == DEVICES
     assert len({np.asarray(obs[d]).tobytes() for d in range(DEVICES)}) == DEVICES  # four different sets of environments
-    for leaf in jax.tree.leaves(train._params_of(state)):
+    for leaf in jax.tree.leaves(trainer.agent.params(state)):
         assert leaf.sharding.is_fully_replicated and len(leaf.sharding.device_set) == DEVICES
     if hasattr(state, "buffer"):
         shards = state.buffer.experience.obs.shape  # (devices, ..., capacity of a shard, obs)
@@ -80,9 +83,9 @@ def test_a_checkpoint_of_a_sharded_state_restores_split_as_it_was(sharded_and_si
 def test_runs_split_over_devices_equal_the_vmapped_runs_on_one():
     # three runs (seeds 0 and 1, and seed 0 at ten times the actor learning rate) padded to
     # four, one per device, against the same three vmapped on one device
-    trainer = train.make_train(train.make_config("test", algo="td3", total_env_steps=320, **{**SMALL, "devices": 1}), PointGoal())
-    base = train.hyper_from_config(trainer.config)
-    hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), base)._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2]))
+    trainer = make_train(make_config("test", algo="td3", total_env_steps=320, **{**SMALL, "devices": 1}), PointGoal())
+    hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), trainer.config.hyper())
+    hypers = hypers._replace(learner=hypers.learner._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2])))
     keys = jp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1), jax.random.PRNGKey(0)])
     evaluate = lambda state: state.learner.actor
     results = {}

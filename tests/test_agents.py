@@ -6,12 +6,13 @@ import pytest
 from jax import numpy as jp
 
 from irm_nav.agents import losses
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper, RunningMeanStd
-from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec
+from irm_nav.agents.common import IntrinsicHyper, RunningMeanStd
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
+from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
 from irm_nav.replay import Transition
 
 OBS, ACT = 6, 2
-HYPER = LearnerHyper(*(jp.float32(x) for x in (1e-3, 1e-3, 0.05, 0.2, 0.5, 0.0, 0.99)))
+HYPER = TD3Hyper(*(jp.float32(x) for x in (1e-3, 1e-3, 0.05, 0.2, 0.5, 0.0, 0.99)))
 
 
 def batch(key, n=32, terminal_every=4):
@@ -109,12 +110,12 @@ def test_ddpg_is_one_critic_without_smoothing_or_delay():
     np.testing.assert_array_equal(np.asarray(y1), np.asarray(y2))
 
 
-INTRINSIC_HYPER = IntrinsicHyper(jp.float32(1e-3), jp.float32(0.2), jp.float32(1.0), jp.float32(0.99))
+INTRINSIC_HYPER = IntrinsicHyper(*map(jp.float32, (1.0, 1e-3, 0.2, 1.0, 0.99)))  # weight, lr, beta, eta, gamma
 
 
 @pytest.fixture(scope="module")
 def intrinsic():
-    module = Intrinsic(IntrinsicConfig(use_icm=True, use_rem=True, hidden=(64, 64), features=16), OBS, ACT)
+    module = Intrinsic(IntrinsicSpec(use_icm=True, use_rem=True, hidden=(64, 64), features=16), OBS, ACT)
     state = module.init(jax.random.PRNGKey(0), 8, INTRINSIC_HYPER)
     return module, state
 
@@ -169,10 +170,10 @@ def test_intrinsic_return_stops_at_episode_end(intrinsic):
 
 
 def test_irm_combination():
-    module = Intrinsic(IntrinsicConfig(use_icm=True, use_rem=True), OBS, ACT)
+    module = Intrinsic(IntrinsicSpec(use_icm=True, use_rem=True), OBS, ACT)
     r = module.combine(jp.array([1.0, 4.0, 0.0]), jp.array([1.0, 1.0, 2.0]))
     np.testing.assert_allclose(np.asarray(r), [1.0, 7.0 / 3.0, 2.0 / 3.0], rtol=1e-6)
-    only_icm = Intrinsic(IntrinsicConfig(use_icm=True, use_rem=False), OBS, ACT)
+    only_icm = Intrinsic(IntrinsicSpec(use_icm=True, use_rem=False), OBS, ACT)
     np.testing.assert_allclose(np.asarray(only_icm.combine(jp.array([2.0]), jp.array([5.0]))), [2.0])
 
 
@@ -258,14 +259,14 @@ def test_a2c_advantages_are_standardised_per_batch():
 
 
 def test_policy_delay_defaults_to_each_algorithms_own_and_can_equalise_actor_updates():
-    from irm_nav import train
     from irm_nav.agents import make_agent
+    from irm_nav.training.config import make_config
     from tests.point_env import PointGoal
 
-    delay = lambda algo, **kw: make_agent(algo, train.make_config("test", algo=algo, **kw), PointGoal()).learner.spec.policy_delay
+    delay = lambda algo, **kw: make_agent(make_config("test", algo=algo, **kw), PointGoal()).learner.spec.policy_delay
     assert (delay("td3"), delay("irm_td3"), delay("ddpg")) == (2, 2, 1)
     # the fair arms: TD3 with DDPG's actor-update count, DDPG with TD3's
-    assert (delay("td3", policy_delay=1), delay("ddpg", policy_delay=2)) == (1, 2)
+    assert (delay("td3", **{"learner.policy_delay": 1}), delay("ddpg", **{"learner.policy_delay": 2})) == (1, 2)
 
 
 def test_c51_projection_against_a_hand_computation():
@@ -293,13 +294,13 @@ def test_c51_target_takes_the_head_with_the_smaller_expectation():
 
 
 def test_per_environment_noise_levels_are_drawn_in_range_and_again_when_an_episode_ends():
-    from irm_nav import train
     from irm_nav.agents import make_agent
+    from irm_nav.training.config import make_config
     from tests.point_env import PointGoal
 
-    config = train.make_config("test", algo="td3", num_envs=64, expl_noise_per_env=(0.05, 0.4), learning_starts=0)
-    agent = make_agent("td3", config, PointGoal())
-    state = agent.init(jax.random.PRNGKey(0), train.hyper_from_config(config))
+    config = make_config("test", algo="td3", num_envs=64, learner=dict(expl_noise_per_env=(0.05, 0.4), learning_starts=0))
+    agent = make_agent(config, PointGoal())
+    state = agent.init(jax.random.PRNGKey(0), config.hyper())
     sigma = np.asarray(state.sigma)
     assert sigma.min() >= 0.05 and sigma.max() <= 0.4 and np.std(sigma) > 0.05
     step = jax.jit(agent.iteration)

@@ -11,10 +11,13 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from experiments import sweep
 from irm_nav import multihost, train
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper
-from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec
+from irm_nav.agents.common import IntrinsicHyper
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
+from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
+from irm_nav.sweep.plan import plan
+from irm_nav.tools import sweep
+from irm_nav.training.config import make_config
 from irm_nav.config import ConfigError
 from irm_nav.replay import Transition
 
@@ -50,7 +53,7 @@ def assert_trees_close(a, b):
 def test_td3_updates_on_shards_equal_the_updates_on_their_whole_batch():
     # two updates: the critic, then (policy_delay 2) the actor and the Polyak targets; no
     # target smoothing noise, so the devices' own keys play no part
-    hyper = LearnerHyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 1.0, 0.99)))
+    hyper = TD3Hyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 1.0, 0.99)))
     whole, sharded = TD3(LearnerSpec(), (16, 16), OBS, ACT), TD3(LearnerSpec(), (16, 16), OBS, ACT, axis_name=AXIS)
     state = jax.jit(whole.init)(jax.random.PRNGKey(0), hyper)
     batches = [random_batch(i) for i in (1, 2)]
@@ -68,8 +71,8 @@ def test_td3_updates_on_shards_equal_the_updates_on_their_whole_batch():
 def test_icm_rem_and_their_normalisers_on_shards_equal_the_whole_batch():
     # one step of collecting (intrinsic rewards, normalised by running statistics of all the
     # environments' returns and observations) and one update of both modules
-    hyper = IntrinsicHyper(*map(jp.float32, (1e-3, 0.2, 0.01, 0.99)))
-    config = IntrinsicConfig(use_icm=True, use_rem=True, hidden=(16, 16), features=8)
+    hyper = IntrinsicHyper(*map(jp.float32, (1.0, 1e-3, 0.2, 0.01, 0.99)))
+    config = IntrinsicSpec(use_icm=True, use_rem=True, hidden=(16, 16), features=8)
     whole, sharded = Intrinsic(config, OBS, ACT), Intrinsic(config, OBS, ACT, axis_name=AXIS)
     batch = random_batch(4)
     data = (batch.obs, batch.action, batch.next_obs, batch.terminal, batch.reward)  # one environment per transition
@@ -97,13 +100,13 @@ def test_icm_rem_and_their_normalisers_on_shards_equal_the_whole_batch():
     "overrides, message",
     [
         ({"devices": 3}, "num_envs (16) must be a multiple of devices (3): each device takes an equal share"),
-        ({"devices": 4, "batch_size": 66}, "batch_size (66) must be a multiple of devices (4)"),
+        ({"devices": 4, "learner.batch_size": 66}, "learner.batch_size (66) must be a multiple of devices (4)"),
         ({"devices": 0}, "devices must be >= 1, got 0"),
     ],
 )
 def test_bad_device_counts_are_one_clear_line(overrides, message):
     with pytest.raises(ConfigError) as error:
-        train.make_config("test", **overrides)
+        make_config("test", **overrides)
     assert message in str(error.value) and "\n" not in str(error.value)
 
 
@@ -133,11 +136,11 @@ def test_bad_sweep_device_options_are_one_clear_line(argv, message, capsys):
 
 
 def test_the_sweep_splits_runs_over_all_devices_by_default_and_envs_when_asked():
-    default = sweep.parse_args(["--quick"])
+    default = sweep.parse_args(["--quick"])[0]
     assert (default.devices, default.parallel, default.device_count()) == (0, "seeds", jax.local_device_count())
-    assert sweep.plan(default)[0][0].config.devices == 1  # runs split: each run is a one-device run
-    envs = sweep.parse_args(["--quick", "DEVICES=4", "PARALLEL=envs"])
-    assert sweep.plan(envs)[0][0].config.devices == 4
+    assert plan(default)[0][0].config.devices == 1  # runs split: each run is a one-device run
+    envs = sweep.parse_args(["--quick", "DEVICES=4", "PARALLEL=envs"])[0]
+    assert plan(envs)[0][0].config.devices == 4
 
 
 def test_multi_host_launch_reads_the_usual_variables():

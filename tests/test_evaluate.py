@@ -6,7 +6,7 @@ import shutil
 import jax
 import pytest
 
-from experiments import evaluate
+from irm_nav.tools import evaluate
 from irm_nav import records
 from irm_nav.evaluation import METRICS
 
@@ -25,10 +25,11 @@ def test_evaluate_writes_every_figure(tiny_run, tmp_path, capsys):
     assert saved["shortest_path"] == {"grid_resolution_m": 0.05, "clearance_m": pytest.approx(0.1905), "pairs_without_path": 0, "detour_pairs": 0}
     assert figures["detour"]["episodes"] == 0  # nothing to go round in the empty arena
     assert saved["config"]["algo"] == "irm_td3" and saved["versions"]["jax"] == jax.__version__ and saved["device"].startswith("cpu")
+    assert saved["config"]["eval"]["episodes"] == 24 and saved["config"]["env"]["max_steps"] == 60
     printed = capsys.readouterr().out
     for text in ("checkpoint 2 (1,600 env steps); 24 episodes", "success rate (SR)", "timeouts (rate)", "SPL", "eval.json"):
         assert text in printed
-    again = evaluate.run(run_dir, out=tmp_path / "again.json", eval_episodes=24)
+    again = evaluate.run(run_dir, out=tmp_path / "again.json", **{"eval.episodes": 24})
     assert records.jsonable(again["metrics"]) == records.jsonable(result["metrics"])  # same checkpoint, same pairs
 
 
@@ -43,9 +44,11 @@ def test_errors_are_one_line_not_tracebacks(tiny_run, tmp_path, capsys):
         ([f"RUN={run_dir}", "ALGO=td3"], "holds a run of irm_td3 on empty, but ALGO=td3 was asked for"),
         ([f"RUN={run_dir}", "ENV=static_maze"], "holds a run of irm_td3 on empty, but ENV=static_maze was asked for"),
         ([f"RUN={run_dir}", "STEP=9"], "no checkpoint 9 in"),
-        ([f"RUN={run_dir}", "EPISODES=0"], "eval_episodes must be >= 1, got 0"),
-        (["EPISODES=5"], "RUN=<run folder> is required"),
-        ([f"RUN={run_dir}", "SEED=1"], "unknown option SEED; valid options: RUN, ALGO"),
+        ([f"RUN={run_dir}", "EPISODES=0"], "episodes must be >= 1, got 0"),
+        (["EPISODES=5"], "give RUN=<run folder> (a trained policy) or POLICY=<reference policy>"),
+        ([f"RUN={run_dir}", "SEED=1"], "SEED applies to POLICY=random, not to RUN="),
+        ([f"RUN={run_dir}", "COLOUR=1"], "unknown option COLOUR; valid options: RUN, POLICY"),
+        (["POLICY=astar"], "unknown policy 'astar'; choose one of: planner, dwa, random"),
         ([f"RUN={swapped}"], "does not fit the td3 run on empty that"),
         ([f"RUN={run_dir}", "SCENE=empty:test"], "scene spec 'empty:test': empty has one layout"),
     ]

@@ -6,22 +6,24 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import train
 from irm_nav.agents import ALGORITHMS
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper
+from irm_nav.agents.common import IntrinsicHyper
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
 from irm_nav.agents.off_policy import OffPolicyAgent
-from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec
+from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
 from irm_nav.config import ConfigError
+from irm_nav.training.config import make_config
+from irm_nav.training.metrics import summarize_call
 from irm_nav.replay import Transition
 from tests.point_env import PointGoal
 
 OBS, ACT, ENVS = 6, 2, 8
 GAMMA = 0.9
-HYPER = IntrinsicHyper(jp.float32(1e-3), jp.float32(0.2), jp.float32(1.0), jp.float32(GAMMA))
+HYPER = IntrinsicHyper(*map(jp.float32, (1.0, 1e-3, 0.2, 1.0, GAMMA)))  # weight, lr, beta, eta, gamma
 
 
 def module(**overrides):
-    config = IntrinsicConfig(use_icm=True, use_rem=True, hidden=(16, 16), features=8, **overrides)
+    config = IntrinsicSpec(use_icm=True, use_rem=True, hidden=(16, 16), features=8, **overrides)
     return Intrinsic(config, OBS, ACT)
 
 
@@ -90,7 +92,7 @@ def test_without_the_command_slots_the_inverse_model_cannot_read_the_action():
 
     losses = {}
     for name, inputs in (("full", None), ("no_command", tuple(range(OBS - ACT)))):
-        m = Intrinsic(IntrinsicConfig(True, False, (32, 32), 16, inputs), OBS, ACT)
+        m = Intrinsic(IntrinsicSpec(True, False, (32, 32), 16, inputs), OBS, ACT)
         state = m.init(jax.random.PRNGKey(0), 8, HYPER)
         state = state.replace(obs_rms=state.obs_rms.update(jp.concatenate(data(jax.random.PRNGKey(1), 4096)[::2])))
 
@@ -116,17 +118,17 @@ def test_the_env_names_its_command_slots(get_env):
 
 
 def agent_with(**overrides):
-    config = train.make_config("test", algo="irm_td3", **overrides)
+    config = make_config("test", algo="irm_td3", **overrides)
     return OffPolicyAgent(ALGORITHMS["irm_td3"], config, PointGoal()), config
 
 
 def test_weight_schedule_constant_and_linear():
-    agent, config = agent_with(intrinsic_weight=0.4, intrinsic_schedule="linear", intrinsic_decay_steps=1000)
-    h = train.hyper_from_config(config)
+    agent, config = agent_with(intrinsic=dict(weight=0.4, schedule="linear", decay_steps=1000))
+    h = config.hyper()
     got = [float(agent.intrinsic_weight(h, jp.int32(t))) for t in (0, 250, 1000, 5000)]
     np.testing.assert_allclose(got, [0.4, 0.3, 0.0, 0.0], atol=1e-7)
-    agent, config = agent_with(intrinsic_weight=0.4)
-    assert float(agent.intrinsic_weight(train.hyper_from_config(config), jp.int32(10**6))) == pytest.approx(0.4)
+    agent, config = agent_with(**{"intrinsic.weight": 0.4})
+    assert float(agent.intrinsic_weight(config.hyper(), jp.int32(10**6))) == pytest.approx(0.4)
 
 
 def replayed(n=16, seed=3):
@@ -139,12 +141,12 @@ def replayed(n=16, seed=3):
 
 @pytest.mark.parametrize("source", ["stored", "recomputed"])
 def test_the_critic_learns_stored_or_recomputed_bonuses_with_their_weight(source):
-    agent, config = agent_with(intrinsic_weight=0.5, intrinsic_reward=source, n_step=1)
-    h = train.hyper_from_config(config)
+    agent, config = agent_with(intrinsic=dict(weight=0.5, reward=source), learner=dict(n_step=1))
+    h = config.hyper()
     state = jax.jit(agent.init)(jax.random.PRNGKey(0), h)
     b = replayed()._replace(step_intrinsic=None, step_terminal=None)
     got = agent.critic_batch(b, state.intrinsic, h, jp.float32(0.5))
-    bonus = b.intrinsic if source == "stored" else agent.intrinsic.bonus(state.intrinsic, b.obs, b.action, b.step_obs, h.icm_eta)
+    bonus = b.intrinsic if source == "stored" else agent.intrinsic.bonus(state.intrinsic, b.obs, b.action, b.step_obs, h.intrinsic.eta)
     np.testing.assert_allclose(np.asarray(got.reward), np.asarray(b.reward + 0.5 * bonus), rtol=1e-6)
     if source == "recomputed":  # from the current modules: not what was stored
         assert not np.allclose(np.asarray(bonus), np.asarray(b.intrinsic))
@@ -153,7 +155,7 @@ def test_the_critic_learns_stored_or_recomputed_bonuses_with_their_weight(source
 @pytest.mark.parametrize("episodic", [True, False])
 def test_intrinsic_head_targets_cut_only_episodic_bonuses(episodic):
     td3 = TD3(LearnerSpec(intrinsic_head=True), (16, 16), 5, 2)
-    hyper = LearnerHyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))  # no smoothing noise
+    hyper = TD3Hyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))  # no smoothing noise
     state = td3.init(jax.random.PRNGKey(0), hyper)
     b = replayed()
     b = b._replace(continued_obs=None if episodic else b.obs[::-1])  # every first step ended an episode
@@ -170,7 +172,7 @@ def test_intrinsic_head_targets_cut_only_episodic_bonuses(episodic):
 
 def test_actor_ascends_external_plus_weighted_intrinsic_value():
     td3 = TD3(LearnerSpec(intrinsic_head=True, policy_delay=1), (16, 16), 5, 2)
-    hyper = LearnerHyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))
+    hyper = TD3Hyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))
     state = td3.init(jax.random.PRNGKey(0), hyper)
     b = replayed()
     new, metrics = td3.update(state, b, jax.random.PRNGKey(1), hyper)
@@ -182,15 +184,15 @@ def test_actor_ascends_external_plus_weighted_intrinsic_value():
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        ({"intrinsic_episodic": False}, "intrinsic_episodic=false needs intrinsic_value=separate"),
-        ({"intrinsic_reward": "recomputed", "n_step": 3}, "intrinsic_reward=recomputed needs n_step=1 or intrinsic_value=separate"),
-        ({"intrinsic_schedule": "linear"}, "intrinsic_schedule=linear needs intrinsic_decay_steps >= 1"),
-        ({"intrinsic_scale": "huge"}, "intrinsic_scale='huge' is not valid; choose one of: 'extrinsic', 'none'"),
+        ({"intrinsic.episodic": False}, "episodic=false needs value=separate"),
+        ({"intrinsic.reward": "recomputed", "learner.n_step": 3}, "intrinsic.reward=recomputed needs learner.n_step=1 or intrinsic.value=separate"),
+        ({"intrinsic.schedule": "linear"}, "schedule=linear needs decay_steps >= 1"),
+        ({"intrinsic.scale": "huge"}, "scale='huge' is not valid; choose one of: 'extrinsic', 'none'"),
     ],
 )
 def test_bad_intrinsic_options_are_one_line(overrides, message):
     with pytest.raises(ConfigError) as error:
-        train.make_config("test", **overrides)
+        make_config("test", algo="irm_td3", **overrides)
     assert message in str(error.value) and "\n" not in str(error.value)
 
 
@@ -198,7 +200,7 @@ def test_intrinsic_share_is_the_weighted_bonus_share_of_the_reward_magnitude():
     counts = {k: 0.0 for k in ("count/episodes", "count/goals", "count/collisions", "count/timeouts", "sum/episode_return",
                                "sum/episode_intrinsic", "sum/episode_length", "sum/reward_external", "count/updates")}
     metrics = {**counts, "count/env_steps": 100.0, "sum/reward_external_abs": 30.0, "sum/reward_intrinsic": 10.0}
-    summary = train.summarize_call(metrics)
+    summary = summarize_call(metrics)
     assert summary["train/intrinsic_share"] == pytest.approx(10.0 / 40.0)
     assert summary["reward/intrinsic"] == pytest.approx(0.1)
 

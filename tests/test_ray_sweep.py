@@ -8,7 +8,8 @@ import jax
 import pytest
 import ray
 
-from experiments import ray_sweep, sweep
+from irm_nav.sweep import ray_cluster as ray_sweep
+from irm_nav.tools import sweep
 from tests.conftest import SMALL_SWEEP, SMALL_SWEEP_CELLS as IDS
 from tests.test_sweep import FILES
 
@@ -19,7 +20,7 @@ pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:Runtime
 # The sweep of tests/test_sweep.py (one program of two cells, two actor learning rates, x 2
 # seeds): its local run, the `small_sweep` fixture, is the reference, and the Ray workers
 # load its compiled programs from the compilation cache of tests/conftest.py.
-NAME = sweep.parse_args(SMALL_SWEEP).name  # the folder under OUT
+NAME = sweep.parse_args(SMALL_SWEEP)[0].name  # the folder under OUT
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -102,9 +103,9 @@ def test_tasks_ask_for_gpus_where_there_are_some_else_for_a_whole_node():
 
 
 def test_ray_flag_and_its_errors(capsys):
-    assert sweep.split_ray_flag(["--quick", "--ray", "10.0.0.1:6379", "SEEDS=2"]) == (["--quick", "SEEDS=2"], True, "10.0.0.1:6379")
-    assert sweep.split_ray_flag(["--ray", "SEEDS=2"]) == (["SEEDS=2"], True, None)
-    assert sweep.split_ray_flag(["SEEDS=2"]) == (["SEEDS=2"], False, None)
+    assert sweep.parse_args(["--quick", "--ray", "10.0.0.1:6379", "SEEDS=2"])[1] == {"--quick": None, "--ray": "10.0.0.1:6379"}
+    assert sweep.parse_args(["--ray", "SEEDS=2"])[1] == {"--ray": None}
+    assert sweep.parse_args(["SEEDS=2"])[1] == {}
     with pytest.raises(SystemExit) as exit_info:
         sweep.main(["--quick", "BUDGET_S=60", "--ray"])
     assert exit_info.value.code == 2

@@ -1,4 +1,4 @@
-"""The batched ray caster against two oracles: vmapped mjx.ray (float32, 1e-4 m) and plain
+"""The ray caster against two oracles: vmapped mjx.ray (float32, 1e-4 m) and plain
 MuJoCo's mj_ray (float64, 1e-3 m), on a zoo of geom types and on the real scenes."""
 
 import jax
@@ -64,7 +64,7 @@ def random_rays(rng, n: int, spread: float = 3.0):
 
 # batched casts the zoo's geoms one by one; broadcast is the path of scenes with more than
 # UNROLL_MAX geoms of a type
-@pytest.mark.parametrize("impl", ["batched", "broadcast"])
+@pytest.mark.parametrize("impl", ["unrolled", "broadcast"])
 def test_zoo_matches_mjx_ray_and_mj_ray(zoo, impl):
     model, mjx_model, exclude, casters = zoo
     rng = np.random.default_rng(0)
@@ -87,12 +87,12 @@ def test_zoo_matches_mjx_ray_and_mj_ray(zoo, impl):
     assert 0.3 * origins.size < hits < 0.95 * 3 * directions.shape[0] * directions.shape[1]  # both hits and misses
 
 
-@pytest.mark.parametrize("impl", ["batched", "broadcast"])
-def test_level_rays_give_the_same_ranges_to_the_bit(zoo, impl):
-    # level=True takes the rays' z as a known 0 (an upright box's z slab becomes a test of the
+@pytest.mark.parametrize("impl", ["unrolled", "broadcast"])
+def test_horizontal_rays_give_the_same_ranges_to_the_bit(zoo, impl):
+    # horizontal=True takes the rays' z as a known 0 (an upright box's z slab becomes a test of the
     # origin's height); on horizontal rays nothing may change, whatever the geom's type or tilt
     model, mjx_model, exclude, casters = zoo
-    level = jax.jit(sensors.make_caster(impl, model, [exclude], level=True))
+    level = jax.jit(sensors.make_caster(impl, model, [exclude], horizontal=True))
     rng = np.random.default_rng(1)
     origins, directions = random_rays(rng, 40)
     origins[:, 2] = rng.uniform(-1.5, 1.5, len(origins))  # some above and below the upright boxes
@@ -109,8 +109,8 @@ def test_level_rays_give_the_same_ranges_to_the_bit(zoo, impl):
     np.testing.assert_allclose(got[np.isfinite(got)], oracle[np.isfinite(oracle)], atol=1e-3)
 
 
-def test_planar_base_keeps_the_lidar_level(get_env):
-    # what the planar env's level=True caster relies on: beams with a z component of exactly 0
+def test_planar_base_keeps_the_lidar_horizontal(get_env):
+    # what the planar env's horizontal=True caster relies on: beams with a z component of exactly 0
     c = get_env("static_maze")
     state = c.reset(jax.random.PRNGKey(3))
     for k in jax.random.split(jax.random.PRNGKey(4), 20):
@@ -149,10 +149,10 @@ def cast_all(maze, origin, directions):
     origin, directions = np.asarray(origin, np.float32), np.asarray(directions, np.float32)
     got = {impl: np.asarray(cast(data, origin, directions)) for impl, cast in casters.items()}
     oracle = np.array([mj_ray(model, d, origin, v) for v in directions])
-    for impl in ("batched", "broadcast"):
+    for impl in ("unrolled", "broadcast"):
         np.testing.assert_allclose(got[impl], got["mjx"], atol=1e-4)
         np.testing.assert_allclose(got[impl], oracle, atol=1e-3)
-    return got["batched"]
+    return got["unrolled"]
 
 
 # trap_bottom spans x in [-0.55, 2.05], y in [-0.55, -0.45]; nothing else is east of it at y = -0.55

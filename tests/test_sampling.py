@@ -36,8 +36,13 @@ def test_start_goal_samples(get_env, name):
     distance = np.linalg.norm(goals - starts, axis=1)
     assert distance.min() >= cfg.goal_dist_min - 1e-4 and distance.max() <= cfg.goal_dist_max + 1e-4
     assert (goals >= env.arena_lo).all() and (goals <= env.arena_hi).all()
-    # spread over the whole arena, not a few favourite spots
-    cells = np.unique(np.floor(starts).astype(int), axis=0)
+    # inside the start / goal regions (the arena where none is set)
+    assert (starts >= env.start_lo - 1e-5).all() and (starts <= env.start_hi + 1e-5).all()
+    assert (goals >= env.goal_lo - 1e-5).all() and (goals <= env.goal_hi + 1e-5).all()
+    # spread over the whole region, not a few favourite spots: at least 60 of its cells
+    # (a 1 m grid on the arena, finer where a region is small) are visited
+    cell = min(1.0, float(np.sqrt(np.prod(env.start_hi - env.start_lo) / 120)))
+    cells = np.unique(np.floor(starts / cell).astype(int), axis=0)
     assert len(cells) >= 60
     # the footprint is clear of every wall at any yaw (start clearance exceeds its circumradius)
     assert cfg.start_clearance > np.hypot(abs(robot.FOOTPRINT_CENTER[0]) + robot.FOOTPRINT_HALF[0], robot.FOOTPRINT_HALF[1])

@@ -7,26 +7,29 @@ import threading
 
 import pytest
 
-from experiments import sweep
 from irm_nav import records
+from irm_nav.sweep import local, plan, report, store
+from irm_nav.tools import sweep
 from tests.conftest import SMALL_SWEEP_CELLS
 
 FILES = ("table1.md", "table1.csv", "fig5_steps_hist.png", "fig6_timeouts.png", "learning_curves.png", "trajectories.png", "summary.json")
 
 
 def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
-    config = sweep.parse_args(["--quick", "METHODS=td3,a3c", "REWARDS=dense,sparse", "actor_lr=0.001|0.003", "n_step=1|3", "env.max_steps=50"])
-    programs = sweep.plan(config)
+    config, _ = sweep.parse_args(["--quick", "METHODS=td3,a3c", "REWARDS=dense,sparse", "learner.actor_lr=0.001|0.003", "learner.n_step=1|3",
+                                  "env.max_steps=50"])
+    programs = plan.plan(config)
     assert len(programs) == 2 * 2 * 2  # methods x reward modes x n_step values
     assert all(len(program) == 2 for program in programs)  # the two actor_lr values train together
     first = programs[0]
-    assert [cell.id for cell in first] == ["static_maze-dense-td3-n_step=1-actor_lr=0.001", "static_maze-dense-td3-n_step=1-actor_lr=0.003"]
-    assert [cell.config.actor_lr for cell in first] == [0.001, 0.003] and first[0].config.n_step == 1
-    assert first[0].config.env_overrides == ("max_steps=50", "reward_mode=dense")
-    assert programs[-1][0].config.algo == "a3c" and programs[-1][0].config.env_overrides[-1] == "reward_mode=sparse"
-    assert first[0].config.total_env_steps == sweep.QUICK_SIZING["total_env_steps"]
-    assert sweep.seeds_of(config, first[0].config) == [0, 1]
-    gpu = sweep.plan(sweep.parse_args([]))
+    assert [cell.id for cell in first] == ["static_maze-dense-td3-learner.n_step=1-learner.actor_lr=0.001",
+                                           "static_maze-dense-td3-learner.n_step=1-learner.actor_lr=0.003"]
+    assert [cell.config.learner.actor_lr for cell in first] == [0.001, 0.003] and first[0].config.learner.n_step == 1
+    assert (first[0].config.env.max_steps, first[0].config.env.reward_mode) == (50, "dense")
+    assert programs[-1][0].config.algo == "a3c" and programs[-1][0].config.env.reward_mode == "sparse"
+    assert first[0].config.total_env_steps == plan.QUICK_SIZING["total_env_steps"]
+    assert plan.seeds_of(config, first[0].config) == [0, 1]
+    gpu = plan.plan(sweep.parse_args([])[0])
     assert len(gpu) == 10 and gpu[0][0].config.num_envs == 1024  # 5 methods x dense, sparse
 
 
@@ -34,7 +37,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
     "argv, message",
     [
         (["METHODS=td3,ppo"], "methods='ppo' is not valid; choose one of: 'irm_td3', 'icm_td3', 'td3', 'ddpg', 'a3c'"),
-        (["actor_lr=0.1|0.1"], "actor_lr lists a value twice: 0.1|0.1"),
+        (["learner.actor_lr=0.1|0.1"], "learner.actor_lr lists a value twice: 0.1|0.1"),
         (["SCENES=moon"], "unknown scene 'moon'; choose one of: static_maze, random_boxes, empty, dynamic_obstacles, procedural_maze"),
         (["EVAL_SCENES=moon"], "unknown environment 'moon'; choose one of: static_maze"),
         (["EVAL_SCENES=empty:test"], "scene spec 'empty:test': empty has one layout; ':test' applies to scenes with layout pools"),
@@ -43,6 +46,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
         (["SEEDS=0"], "seeds must be >= 1, got 0"),
         (["FOO=1"], "unknown option FOO; valid options: NAME, METHODS"),
         (["algo=td3"], "set algo with METHODS, not algo="),
+        (["learner.tau=x"], "tau must be a number, got 'x'"),
         (["env.reward_mode=sparse"], "set env.reward_mode with REWARDS"),
         (["num_envs=8|0"], "num_envs must be >= 1, got 0"),
         (["env.max_steps=many"], "max_steps must be an integer, got 'many'"),
@@ -68,19 +72,19 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["smoke_run"] and "SMOKE RUN" in summary["note"] and len(summary["table"]) == 2
     row = summary["table"][0]
-    assert (row["method"], row["seeds"], row["episodes_per_seed"], row["values"]) == ("td3", 2, 12, {"actor_lr": "0.001"})
+    assert (row["method"], row["seeds"], row["episodes_per_seed"], row["values"]) == ("td3", 2, 12, {"learner.actor_lr": "0.001"})
     assert set(row["success_rate"]) == {"mean", "ci", "iqm", "iqm_ci", "seeds_defined"}
     assert all(summary["wall_s"][stage] > 0 for stage in ("compile", "train", "eval", "report"))
     markdown = (folder / "table1.md").read_text()
-    assert "SMOKE RUN" in markdown and "| td3 (actor_lr=0.001) |" in markdown and "| SR (%) procedural_maze:test | CR (%) procedural_maze:test |" in markdown
+    assert "SMOKE RUN" in markdown and "| td3 (learner.actor_lr=0.001) |" in markdown and "| SR (%) procedural_maze:test | CR (%) procedural_maze:test |" in markdown
     assert "| detour SR (%) | detour timeouts | updates (k) | actor updates (k) |" in markdown and "first 100 goals" in markdown
     assert summary["trained_on"] == [records.device()] and f"trained on {records.device()}." in (folder / "table1.md").read_text()
     with open(folder / "table1.csv") as f:
         table = list(csv.DictReader(f))
     assert [r["run"] for r in table] == ["smoke", "smoke"] and float(table[0]["success_rate_mean"]) >= 0
     assert 0 <= float(table[0]["procedural_maze:test/collision_rate_mean"]) <= 1
-    elsewhere = summary["table"][0]["elsewhere"]["procedural_maze:test"]
-    assert elsewhere["success_rate"]["seeds_defined"] == 2 and set(elsewhere) == set(row) & set(elsewhere)
+    other = summary["table"][0]["other_scenes"]["procedural_maze:test"]
+    assert other["success_rate"]["seeds_defined"] == 2 and set(other) == set(row) & set(other)
 
     cell = json.loads((folder / "cells" / f"{ids[0]}.json").read_text())
     assert cell["seeds"] == [0, 1] and len(cell["per_seed"]) == 2 and cell["env_steps_per_seed"] == 800
@@ -88,8 +92,8 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     assert len(cell["curves"]["success_rate"]) == 2 and len(cell["curves"]["env_steps"]) == 1  # seeds x calls
     assert len(cell["traces"]) == 2 and len(cell["traces"][0]["position"]) == cell["traces"][0]["steps"] + 1
     assert cell["updates_per_seed"][0] > 0 and len(cell["curves"]["goals"]) == 2 and len(cell["episodes"]["detour"]) == 12
-    assert cell["config"]["actor_lr"] == 0.001 and cell["program"]["cells"] == ids
-    (maze_test,) = cell["elsewhere"]["procedural_maze:test"][:1]
+    assert cell["config"]["learner"]["actor_lr"] == 0.001 and cell["program"]["cells"] == ids
+    (maze_test,) = cell["other_scenes"]["procedural_maze:test"][:1]
     assert maze_test["episodes"] == 12 == maze_test["successes"] + maze_test["collisions"] + maze_test["timeouts"]
     assert maze_test["spl_episodes"] >= 10  # shortest paths in each episode's held-out maze
 
@@ -103,8 +107,9 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     (folder / "table1.md").unlink()
     with pytest.raises(SystemExit) as exit_info:  # --report: the outputs again from the saved cells, the missing ones named
         sweep.main([a.replace("METHODS=td3", "METHODS=td3,ddpg") for a in args] + ["--report"])
-    assert exit_info.value.code == sweep.INCOMPLETE and "| td3 (actor_lr=0.003) |" in (folder / "table1.md").read_text()
-    assert "--report: 2 cells not trained yet: empty-dense-ddpg-actor_lr=0.001, empty-dense-ddpg-actor_lr=0.003" in capsys.readouterr().out
+    assert exit_info.value.code == store.INCOMPLETE and "| td3 (learner.actor_lr=0.003) |" in (folder / "table1.md").read_text()
+    assert ("--report: 2 cells not trained yet: empty-dense-ddpg-learner.actor_lr=0.001, empty-dense-ddpg-learner.actor_lr=0.003"
+            in capsys.readouterr().out)
     assert {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()} == saved
 
     with pytest.raises(SystemExit) as exit_info:  # the same NAME with other settings: an error, nothing trained
@@ -118,7 +123,7 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
 def test_a_spent_budget_stops_with_exit_code_3(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         sweep.main(["--quick", f"OUT={tmp_path}", "METHODS=td3,ddpg", "BUDGET_S=1e-9"])
-    assert exit_info.value.code == sweep.INCOMPLETE
+    assert exit_info.value.code == store.INCOMPLETE
     assert "2 cells left; rerun the same command to continue" in capsys.readouterr().out
 
 
@@ -146,9 +151,9 @@ def test_the_next_program_compiles_while_one_trains(tmp_path, monkeypatch):
             assert compiled_once.setdefault(following, threading.Event()).wait(timeout=30), f"{following} did not compile during {cells[0].method}"
         return []
 
-    monkeypatch.setattr(sweep, "compile_program", fake_compile)
-    monkeypatch.setattr(sweep, "run_program", fake_run)
-    result = sweep.run(sweep.parse_args(["--quick", f"OUT={tmp_path}", "METHODS=ddpg,td3,a3c"]), progress=False)
+    monkeypatch.setattr(local, "compile_program", fake_compile)
+    monkeypatch.setattr(local, "run_program", fake_run)
+    result = local.run(sweep.parse_args(["--quick", f"OUT={tmp_path}", "METHODS=ddpg,td3,a3c"])[0], progress=False)
     assert result["trained"] == ["static_maze-dense-ddpg", "static_maze-dense-td3", "static_maze-dense-a3c"]
 
 
@@ -160,8 +165,7 @@ def reported_cell(method, values, seeds, success, detour_timeouts, goals_per_cal
 
 
 def test_paired_differences_and_exploration_against_a_hand_computation():
-    from experiments import sweep_report
-
+    sweep_report = report
     reference = reported_cell("td3", {}, [0, 1, 2], [0.5, 0.6, 0.7], [10, 8, 6])
     other = reported_cell("irm_td3", {}, [0, 1, 2], [0.6, 0.6, 0.9], [7, 8, 3], goals_per_call=((60, 30, 20), (0, 50, 50), (0, 0, 10)))
     weighted = reported_cell("irm_td3", {"intrinsic_weight": "0"}, [0, 1, 2], [0.5, 0.6, 0.7], [10, 8, 6])
@@ -181,14 +185,15 @@ def test_paired_differences_and_exploration_against_a_hand_computation():
 
 
 def test_method_arms_and_reference_rows_are_cells_of_their_own():
-    config = sweep.parse_args(["--quick", "METHODS=td3,td3:policy_delay=1,ddpg:policy_delay=2;tau=0.01,planner", "REWARDS=dense"])
-    cells = [program[0] for program in sweep.plan(config)]
-    assert [c.id for c in cells] == ["static_maze-dense-td3", "static_maze-dense-td3-policy_delay=1",
-                                     "static_maze-dense-ddpg-policy_delay=2-tau=0.01", "static_maze-dense-planner"]
-    assert [c.config.policy_delay for c in cells[:3]] == [None, 1, 2] and cells[2].config.tau == 0.01
-    assert cells[1].values == (("policy_delay", "1"),) and cells[3].values == ()
-    assert sweep.seeds_of(config, cells[3].config, "planner") == [0]  # deterministic: one run
-    for argv, message in [(["METHODS=td3:policy_delay"], "must be name or name:field=value;field=value"),
+    config, _ = sweep.parse_args(["--quick", "METHODS=td3,td3:learner.policy_delay=1,ddpg:learner.policy_delay=2;learner.tau=0.01,planner",
+                                  "REWARDS=dense"])
+    cells = [program[0] for program in plan.plan(config)]
+    assert [c.id for c in cells] == ["static_maze-dense-td3", "static_maze-dense-td3-learner.policy_delay=1",
+                                     "static_maze-dense-ddpg-learner.policy_delay=2-learner.tau=0.01", "static_maze-dense-planner"]
+    assert [c.config.learner.policy_delay for c in cells[:3]] == [None, 1, 2] and cells[2].config.learner.tau == 0.01
+    assert cells[1].values == (("learner.policy_delay", "1"),) and cells[3].values == ()
+    assert plan.seeds_of(config, cells[3].config, "planner") == [0]  # deterministic: one run
+    for argv, message in [(["METHODS=td3:learner.policy_delay"], "must be name or name:field=value;field=value"),
                           (["METHODS=dwa:tau=1"], "the reference policies take no fields")]:
         with pytest.raises(Exception, match=message):
             sweep.parse_args(argv)

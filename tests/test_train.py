@@ -11,10 +11,15 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import train
+from irm_nav import baselines, train
 from irm_nav.checkpoint import Checkpointer
 from irm_nav.config import ConfigError
 from irm_nav.evaluation import run_episodes, summarize
+from irm_nav.training.config import make_config, run_name
+from irm_nav.training.loop import run
+from irm_nav.training.make import make_train
+from irm_nav.training.metrics import TrainingDiverged, find_nan, summarize_call
+from irm_nav.training.trainer import env_steps_per_call, make_evaluate, make_test_set
 from tests.conftest import TINY, tiny_run_config
 
 
@@ -22,18 +27,20 @@ from tests.conftest import TINY, tiny_run_config
     "overrides, message",
     [
         ({"num_envs": 0}, "num_envs must be >= 1, got 0"),
-        ({"batch_size": 5000, "buffer_size": 1000}, "batch_size (5000) must not exceed buffer_size (1000)"),
+        ({"learner.batch_size": 5000, "learner.buffer_size": 1000}, "batch_size (5000) must not exceed buffer_size (1000)"),
         ({"learning_rate": 0.1}, "unknown field 'learning_rate' for TrainConfig; valid fields: "),
+        ({"learner.batch_sise": 8}, "unknown field 'learner.batch_sise' for LearnerConfig; valid fields: actor_lr, batch_size"),
         ({"num_envs": "many"}, "num_envs must be an integer, got 'many'"),
         ({"algo": "ppo"}, "algo='ppo' is not valid; choose one of: 'irm_td3', 'icm_td3', 'td3', 'ddpg', 'a3c'"),
-        ({"env": "moon"}, "unknown environment 'moon'; choose one of: static_maze, random_boxes, empty"),
-        ({"env_overrides": ("max_steps=soon",)}, "max_steps must be an integer, got 'soon'"),
+        ({"env_name": "moon"}, "unknown environment 'moon'; choose one of: static_maze, random_boxes, empty"),
+        ({"env.max_steps": "soon"}, "max_steps must be an integer, got 'soon'"),
         ({"discount": 1.5}, "discount must be in (0, 1], got 1.5"),
+        ({"environment.max_steps": 3}, "unknown field 'environment' for TrainConfig; valid fields: a3c, algo"),
     ],
 )
 def test_bad_config_is_one_clear_line(overrides, message):
     with pytest.raises(ConfigError) as error:
-        train.make_config("test", **overrides)
+        make_config("test", **overrides)
     assert message in str(error.value) and "\n" not in str(error.value)
 
 
@@ -43,6 +50,8 @@ def test_command_line_errors_exit_before_compiling(capsys):
         (["PRESET=huge"], "unknown preset 'huge'; choose one of: gpu, cpu, paper, test"),
         (["--resum"], "unknown flag --resum"),
         (["env.lidar_beams=lots"], "lidar_beams must be an integer, got 'lots'"),
+        (["STEP=5"], "unknown option STEP; valid options: ENV, ALGO, SEED, STEPS"),
+        (["learner.batch_sise=5"], "unknown field 'learner.batch_sise' for LearnerConfig"),
     ]:
         with pytest.raises(SystemExit) as exit_info:
             train.main(argv)
@@ -54,7 +63,8 @@ def test_command_line_errors_exit_before_compiling(capsys):
 def test_help_lists_fields_with_defaults(capsys):
     train.main(["--help"])
     out = capsys.readouterr().out
-    for text in ("ENV=static_maze", "--resume", "num_envs", "4096", "intrinsic_weight", "tensorboard --logdir"):
+    for text in ("ENV=", "--resume", "num_envs", "4096", "intrinsic.weight", "learner.batch_size", "env.reward_mode", "tensorboard --logdir",
+                 "# transitions per gradient update"):  # each field's comment is its help
         assert text in out
 
 
@@ -65,9 +75,10 @@ def final_params(state):
 def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
     # one compiled program runs three agents: seeds 0 and 1 at the default actor_lr, and
     # seed 0 again at ten times that rate
-    trainer = train.make_train(train.make_config("test", **TINY, iterations_per_call=10))
-    base = train.hyper_from_config(trainer.config)
-    hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), base)._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2]))
+    trainer = make_train(make_config("test", **TINY, iterations_per_call=10))
+    base = trainer.config.hyper()
+    hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), base)
+    hypers = hypers._replace(learner=hypers.learner._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2])))
     key0, key1 = jax.random.split(jax.random.PRNGKey(0))
     together, _ = jax.jit(jax.vmap(trainer.train))(jp.stack([key0, key1, key0]), hypers)
     single = jax.jit(trainer.train)
@@ -87,63 +98,59 @@ def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
         ("ddpg", {}),
         ("icm_td3", {}),
         # the bonus's own value head, across episodes, recomputed at replay, its weight decaying
-        ("irm_td3", dict(intrinsic_value="separate", intrinsic_episodic=False, intrinsic_reward="recomputed",
-                         intrinsic_schedule="linear", intrinsic_decay_steps=1000)),
-        ("a3c", dict(a3c_minibatches=4)),
+        ("irm_td3", {"intrinsic": dict(value="separate", episodic=False, reward="recomputed", schedule="linear", decay_steps=1000)}),
+        ("a3c", {"a3c.minibatches": 4}),
     ],
 )
 def test_every_algorithm_trains(algo, overrides):
-    trainer = train.make_train(train.make_config("test", **TINY, algo=algo, **overrides))
+    trainer = make_train(make_config("test", **TINY, algo=algo, **overrides))
     state, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(1))
-    steps_per_call = trainer.config.num_envs * trainer.config.iterations_per_call * (trainer.config.a3c_n_steps if algo == "a3c" else 1)
-    assert int(state.env_steps) == trainer.num_calls * steps_per_call
+    steps_per_call = trainer.config.num_envs * trainer.config.iterations_per_call * (trainer.config.a3c.n_steps if algo == "a3c" else 1)
+    assert int(state.env_steps) == trainer.num_calls * steps_per_call == trainer.num_calls * env_steps_per_call(trainer.config)
     assert float(jp.sum(metrics["count/updates"])) > 0 and float(jp.sum(metrics["count/episodes"])) > 0
     if algo == "a3c":  # one gradient step per slice of the rollout
         assert float(jp.sum(metrics["count/updates"])) == 4 * trainer.num_calls * trainer.config.iterations_per_call
     for key, value in metrics.items():
         assert np.isfinite(np.asarray(value)).all(), key
-    assert train.find_nan(train.summarize_call(jax.tree.map(lambda x: x[-1], metrics)), state) is None
+    assert find_nan(summarize_call(jax.tree.map(lambda x: x[-1], metrics)), trainer.agent.params(state)) is None
+    assert int(trainer.agent.updates(state)) == float(jp.sum(metrics["count/updates"]))
 
 
 def test_updates_wait_until_the_buffer_holds_a_batch():
     # 16 envs, 3-step transitions: the buffer gets its first 16 at iteration 3 and holds the
     # 64 of a batch at iteration 6, so 50 iterations make 45 updating ones
-    trainer = train.make_train(train.make_config("test", **TINY, learning_starts=0, batch_size=64, n_step=3))
-    _, metrics = jax.jit(trainer.chunk)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    trainer = make_train(make_config("test", **TINY, learner=dict(learning_starts=0, batch_size=64, n_step=3)))
+    _, metrics = jax.jit(trainer.interval)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
     assert float(metrics["count/update_iterations"]) == 45
 
 
 # A tiny task: the empty arena with goals 1-2.5 m away and 100-step episodes.
-LEARN = dict(
-    env="empty", env_overrides=("goal_dist_max=2.5", "max_steps=100"), total_env_steps=16_000, num_envs=8,
-    updates_per_step=4, batch_size=128, hidden=(128, 128), learning_starts=1_000, expl_noise_decay_steps=8_000,
-    n_step=3, iterations_per_call=250, eval_episodes=200,
-)
+LEARN = {
+    "env_name": "empty", "env": dict(goal_dist_max=2.5, max_steps=100), "total_env_steps": 16_000, "num_envs": 8, "hidden": (128, 128),
+    "learner": dict(updates_per_step=4, batch_size=128, learning_starts=1_000, expl_noise_decay_steps=8_000, n_step=3),
+    "iterations_per_call": 250, "eval.episodes": 200,
+}
 
 
 @pytest.fixture(scope="module")
 def random_policy_success():
-    trainer = train.make_train(train.make_config("test", **LEARN))
-
-    def random_policy(obs):
-        key = jax.random.fold_in(jax.random.PRNGKey(5), jp.sum(obs * 1e4).astype(jp.int32))
-        return jax.random.uniform(key, obs.shape[:-1] + (2,), minval=-1.0, maxval=1.0)
-
-    keys = jax.random.split(jax.random.PRNGKey(trainer.config.eval_seed), 200)
-    episodes = jax.jit(lambda: run_episodes(trainer.env, random_policy, keys))()
+    trainer = make_train(make_config("test", **LEARN))
+    keys = jax.random.split(jax.random.PRNGKey(trainer.config.eval.seed), 200)
+    policy = baselines.make("random", trainer.env, None)[0]
+    episodes = jax.jit(lambda: run_episodes(trainer.env, policy, keys, policy_key=jax.random.PRNGKey(5)))()
     return summarize(jax.device_get(episodes))["success_rate"]
 
 
 @pytest.mark.parametrize("algo", ["td3", "irm_td3"])
 def test_short_training_beats_a_random_policy(algo, random_policy_success):
-    trainer = train.make_train(train.make_config("test", **LEARN, algo=algo))
+    trainer = make_train(make_config("test", **LEARN, algo=algo))
     state, _ = jax.jit(trainer.train)(jax.random.PRNGKey(0))
-    trained = summarize(jax.device_get(train.make_evaluate(trainer, train.make_test_set(trainer))(state)))
+    trained = summarize(jax.device_get(make_evaluate(trainer, make_test_set(trainer))(state)))
     assert trained["success_rate"] > random_policy_success + 0.15, (trained, random_policy_success)
 
 
 def read_final(run_dir, config):
-    trainer = train.make_train(config)
+    trainer = make_train(config)
     template = jax.eval_shape(trainer.init, jax.random.PRNGKey(config.seed))
     checkpointer = Checkpointer(run_dir)
     step, state = checkpointer.latest_step(), checkpointer.restore(template)
@@ -182,14 +189,14 @@ def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, t
 
     monkeypatch.setattr(Checkpointer, "save", dying_save)
     with pytest.raises(KeyboardInterrupt):
-        train.run(config, out=tmp_path / "killed", progress=False)
+        run(config, out=tmp_path / "killed", progress=False)
     monkeypatch.setattr(Checkpointer, "save", original)
-    run_dir = tmp_path / "killed" / train.run_name(config)
+    run_dir = tmp_path / "killed" / run_name(config)
     assert Checkpointer(run_dir).latest_step() == 1  # one interval lost at most
     assert len((run_dir / "metrics.csv").read_text().strip().splitlines()) == 3  # both calls logged, one not saved
     with pytest.raises(ConfigError, match="pass --resume"):
-        train.run(config, out=tmp_path / "killed", progress=False)
-    resumed = train.run(config, out=tmp_path / "killed", resume=True, progress=False)
+        run(config, out=tmp_path / "killed", progress=False)
+    resumed = run(config, out=tmp_path / "killed", resume=True, progress=False)
 
     full = json.loads((full_dir / "summary.json").read_text())
     assert resumed["env_steps"] == full["env_steps"] == config.total_env_steps
@@ -210,7 +217,7 @@ def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, t
 
 def test_a_second_identical_run_compiles_nothing(tmp_path):
     # two processes, as two commands would be, sharing one cache folder
-    command = [sys.executable, "-m", "irm_nav.train", "PRESET=test", "ENV=empty", "STEPS=800", "env.max_steps=30", "eval_episodes=8",
+    command = [sys.executable, "-m", "irm_nav.train", "PRESET=test", "ENV=empty", "STEPS=800", "env.max_steps=30", "eval.episodes=8",
                f"CACHE={tmp_path / 'cache'}"]
     summaries = []
     for run in ("first", "second"):
@@ -225,10 +232,10 @@ def test_a_second_identical_run_compiles_nothing(tmp_path):
 
 def test_divergence_names_the_module_and_keeps_the_last_good_checkpoint(tmp_path):
     # updates start in the second call; an absurd critic step size then blows the critic up
-    config = tiny_run_config(critic_lr=1e38)
-    with pytest.raises(train.TrainingDiverged, match="critic") as error:
-        train.run(config, out=tmp_path, progress=False)
+    config = tiny_run_config(**{"learner.critic_lr": 1e38})
+    with pytest.raises(TrainingDiverged, match="critic") as error:
+        run(config, out=tmp_path, progress=False)
     assert "call 2" in str(error.value)
-    step, state = read_final(tmp_path / train.run_name(config), config)
+    step, state = read_final(tmp_path / run_name(config), config)
     assert step == 1
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.learner.critic))

@@ -2,12 +2,12 @@
 the vmapped environments. A3C's asynchronous threads were a way to get many environments
 on CPUs; with N environments stepped together the update is the same, without staleness.
 
-One iteration: `a3c_n_steps` steps of all N environments with the Gaussian policy
+One iteration: `a3c.n_steps` steps of all N environments with the Gaussian policy
 (tanh-squashed), n-step returns bootstrapped from V (also at timeouts), and
-`a3c_minibatches` Adam steps on policy-gradient + value + entropy losses, each on the
+`a3c.minibatches` Adam steps on policy-gradient + value + entropy losses, each on the
 rollout of one slice of the environments (1: one step on the whole rollout, A2C).
 
-`a3c_normalize` (the default) puts the +-100 terminal rewards on a unit scale, as PPO
+`a3c.normalize` (the default) puts the +-100 terminal rewards on a unit scale, as PPO
 implementations do: rewards are divided by the running std of each environment's
 discounted return (restarted at episode ends), so returns and values stay near unit size
 under the 0.5 gradient-norm clip, and advantages are standardised over each batch.
@@ -28,7 +28,7 @@ from jax import numpy as jp
 
 from irm_nav import collectives
 from irm_nav.agents import losses
-from irm_nav.agents.common import Hyper, RunningMeanStd, adam, episode_metrics, marked
+from irm_nav.agents.common import Hyper, RunningMeanStd, adam, episode_metrics, filled
 from irm_nav.agents.networks import GaussianPolicy, Value
 from irm_nav.envs.wrappers import AutoReset
 
@@ -47,15 +47,18 @@ class A3CState:
     env_steps: jp.ndarray
     episode_return: jp.ndarray
     episode_intrinsic: jp.ndarray  # stays zero: A3C uses external reward only
-    return_rms: RunningMeanStd  # of the discounted return: the reward scale (a3c_normalize)
+    return_rms: RunningMeanStd  # of the discounted return: the reward scale (a3c.normalize)
     discounted_return: jp.ndarray  # (N,) of the running episodes
+    updates: jp.ndarray  # int32: gradient steps so far
 
 
 class A3CAgent:
     def __init__(self, spec: A3CSpec, config, env, axis_name: str | None = None):
         self.spec, self.config, self.axis_name = spec, config, axis_name
+        self.ac = config.a3c
         self.env = AutoReset(env)
         self.num_envs = config.num_envs // (config.devices if axis_name else 1)  # this device's
+        self.env_steps_per_iteration = config.a3c.n_steps * config.num_envs  # all devices' environments, n steps each
         self.policy_net = GaussianPolicy(tuple(config.hidden), env.action_size)
         self.value_net = Value(tuple(config.hidden))
         self.obs_size = env.observation_size
@@ -71,7 +74,7 @@ class A3CAgent:
         return A3CState(
             env_state=jax.vmap(self.env.reset)(jax.random.split(collectives.own_key(k_env, self.axis_name), self.num_envs)),
             params=params,
-            opt=self._optimizer(hyper.a3c_lr).init(params),
+            opt=self._optimizer(hyper.a3c.lr).init(params),
             hyper=hyper,
             rng=k_next,
             env_steps=jp.zeros((), jp.int32),
@@ -79,14 +82,23 @@ class A3CAgent:
             episode_intrinsic=zeros,
             return_rms=RunningMeanStd.create(),
             discounted_return=zeros,
+            updates=jp.zeros((), jp.int32),
         )
 
-    def device_local(self, state: A3CState) -> A3CState:
+    def per_device(self, state: A3CState) -> A3CState:
         """True where each device holds its own leaves in data-parallel training: its
         environments and their episodes."""
-        return marked(state, False).replace(
-            env_state=marked(state.env_state, True), episode_return=True, episode_intrinsic=True, discounted_return=True
+        return filled(state, False).replace(
+            env_state=filled(state.env_state, True), episode_return=True, episode_intrinsic=True, discounted_return=True
         )
+
+    def params(self, state: A3CState) -> dict:
+        """The trained parameters by module, for the divergence check."""
+        return {"A3C": state.params}
+
+    def updates(self, state: A3CState) -> jp.ndarray:
+        """Gradient steps so far."""
+        return state.updates
 
     def policy(self, state: A3CState):
         """The deterministic policy tanh(mean), for evaluation: obs -> action."""
@@ -94,7 +106,7 @@ class A3CAgent:
         return lambda obs: jp.tanh(self.policy_net.apply(params, obs)[0])
 
     def iteration(self, state: A3CState) -> tuple[A3CState, dict]:
-        cfg, h = self.config, state.hyper
+        h = state.hyper
         rng, k_rollout = jax.random.split(state.rng)
         k_rollout = collectives.own_key(k_rollout, self.axis_name)
 
@@ -109,28 +121,28 @@ class A3CAgent:
             record = (env_state.obs, u, next_state.reward, next_state.done * (1.0 - truncation), truncation, next_state.info["last_obs"])
             return (next_state, episode_return, episode_intrinsic), (record, metrics)
 
-        keys = jax.random.split(k_rollout, cfg.a3c_n_steps)
+        keys = jax.random.split(k_rollout, self.ac.n_steps)
         (env_state, episode_return, episode_intrinsic), (rollout, step_metrics) = jax.lax.scan(
             env_step, (state.env_state, state.episode_return, state.episode_intrinsic), keys
         )
         obs, u, reward, terminal, truncation, last_obs = rollout
         return_rms, discounted_return = state.return_rms, state.discounted_return
-        if cfg.a3c_normalize:
+        if self.ac.normalize:
             reward, return_rms, discounted_return = scale_rewards(
                 reward, jp.maximum(terminal, truncation), return_rms, discounted_return, h.discount, self.axis_name
             )
         value = lambda o: self.value_net.apply(state.params["value"], o)
         returns = losses.n_step_returns(reward, terminal, truncation, value(last_obs), value(env_state.obs), h.discount)
-        k = cfg.a3c_minibatches
+        k = self.ac.minibatches
         # (T, N, ...) -> (k, T * N / k, ...): slice k holds all T steps of its N / k environments
         slices = lambda x: jp.swapaxes(x, 0, 1).reshape(k, -1, *x.shape[2:])
 
         def gradient_step(carry, batch):
             params, opt = carry
             (loss, parts), grads = jax.value_and_grad(losses.a2c_loss, has_aux=True)(
-                params, self.policy_net.apply, self.value_net.apply, *batch, h.value_coef, h.entropy_coef, cfg.a3c_normalize, self.axis_name
+                params, self.policy_net.apply, self.value_net.apply, *batch, h.a3c.value_coef, h.a3c.entropy_coef, self.ac.normalize, self.axis_name
             )
-            updates, opt = self._optimizer(h.a3c_lr).update(collectives.mean(grads, self.axis_name), opt, params)
+            updates, opt = self._optimizer(h.a3c.lr).update(collectives.mean(grads, self.axis_name), opt, params)
             return (optax.apply_updates(params, updates), opt), {**parts, "loss/a3c": loss}
 
         (params, opt), parts = jax.lax.scan(gradient_step, (state.params, state.opt), (slices(obs), slices(u), slices(returns)))
@@ -142,11 +154,12 @@ class A3CAgent:
             params=params,
             opt=opt,
             rng=rng,
-            env_steps=state.env_steps + cfg.a3c_n_steps * cfg.num_envs,  # all devices' environments
+            env_steps=state.env_steps + self.env_steps_per_iteration,
             episode_return=episode_return,
             episode_intrinsic=episode_intrinsic,
             return_rms=return_rms,
             discounted_return=discounted_return,
+            updates=state.updates + k,
         )
         return new_state, metrics
 

@@ -15,26 +15,42 @@ from irm_nav.envs import COLLISION, GOAL, TIMEOUT
 OBS_CLIP = 5.0  # normalised observations are clipped to +-OBS_CLIP (as RND does)
 
 
-class Hyper(NamedTuple):
-    """Continuous hyperparameters, carried as traced scalars so that `jax.vmap` can run
-    several settings in one program. Built from the config by `train.hyper_from_config`."""
+class LearnerHyper(NamedTuple):
+    """The off-policy learner's traced scalars (`LearnerConfig.hyper`)."""
 
     actor_lr: jp.ndarray
     critic_lr: jp.ndarray
-    discount: jp.ndarray
     tau: jp.ndarray
     policy_noise: jp.ndarray
     noise_clip: jp.ndarray
     expl_noise_start: jp.ndarray
     expl_noise_end: jp.ndarray
-    intrinsic_weight: jp.ndarray
-    intrinsic_lr: jp.ndarray
-    icm_beta: jp.ndarray
-    icm_eta: jp.ndarray
-    intrinsic_gamma: jp.ndarray
-    a3c_lr: jp.ndarray
+
+
+class IntrinsicHyper(NamedTuple):
+    """The bonus's traced scalars (`IntrinsicConfig.hyper`)."""
+
+    weight: jp.ndarray
+    lr: jp.ndarray
+    beta: jp.ndarray  # ICM loss weight of the forward model
+    eta: jp.ndarray  # ICM reward scale
+    gamma: jp.ndarray  # discount of the returns whose running stds scale the bonus
+
+
+class A3CHyper(NamedTuple):
+    lr: jp.ndarray
     entropy_coef: jp.ndarray
     value_coef: jp.ndarray
+
+
+class Hyper(NamedTuple):
+    """Continuous hyperparameters, carried as traced scalars so that `jax.vmap` can run
+    several settings in one program. Built from the config by `TrainConfig.hyper`."""
+
+    discount: jp.ndarray
+    learner: LearnerHyper
+    intrinsic: IntrinsicHyper
+    a3c: A3CHyper
 
 
 def adam(lr) -> optax.GradientTransformation:
@@ -103,6 +119,6 @@ def episode_metrics(env_state, reward, intrinsic, episode_return, episode_intrin
     return episode_return * keep, episode_intrinsic * keep, metrics
 
 
-def marked(tree, flag: bool):
-    """`tree` with every leaf replaced by `flag`: for the agents' `device_local`."""
+def filled(tree, flag: bool):
+    """`tree` with every leaf replaced by `flag`: for the agents' `per_device` masks."""
     return jax.tree.map(lambda _: flag, tree)

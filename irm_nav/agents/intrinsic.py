@@ -5,7 +5,7 @@
 - REM (randomness enhanced module, like RND): a fixed random target network and a trained
   predictor on the normalised next observation; reward = their mean squared disagreement.
 - Inputs. Observations are normalised by running mean / std and clipped to [-5, 5]; the
-  modules read the features `IntrinsicConfig.inputs` lists. The observation ends with the
+  modules read the features `IntrinsicSpec.inputs` lists. The observation ends with the
   previous command, which in s' IS the action a: with it, ICM's inverse model reads a off
   s' and its encoder learns nothing about what the robot controls, and REM's novelty
   becomes novelty of actions. So by default (`intrinsic_inputs=no_command`) both modules
@@ -20,7 +20,7 @@
   average keeps r_hat on one signal's scale, so the weight means the same for `icm_td3`
   and `irm_td3`). The paper does not give its formula in a form we could copy; this is our
   choice, stated here.
-- Scale (`IntrinsicConfig.scale`). With "extrinsic" (the default) the bonus is
+- Scale (`IntrinsicSpec.scale`). With "extrinsic" (the default) the bonus is
   r_hat * sigma_ext, sigma_ext the running std of the discounted EXTERNAL return (same
   discount, per environment, restarted at episode ends): the bonus's discounted return then
   has about sigma_ext's spread, and `intrinsic_weight` w sets the ratio of the two. The
@@ -31,7 +31,7 @@
   as before. The agent gives no bonus before `learning_starts` (off_policy.py): the modules
   are untrained then, and the normalisers' first estimates, from a few steps of returns,
   would inflate the first bonuses many times over.
-- Episodic or not (`IntrinsicConfig.episodic`). Episodic: the module returns restart at
+- Episodic or not (`IntrinsicSpec.episodic`). Episodic: the module returns restart at
   every episode end, and the agent's targets cut the bonus at terminals like the external
   reward (the paper's "intrinsic rewards stop accumulating at episode end"). Non-episodic
   (RND's choice): the returns run on across episodes, and the agent learns the bonus with
@@ -52,7 +52,7 @@ from jax import numpy as jp
 
 from irm_nav import collectives
 from irm_nav.agents import losses
-from irm_nav.agents.common import RunningMeanStd, adam
+from irm_nav.agents.common import IntrinsicHyper, RunningMeanStd, adam
 from irm_nav.agents.networks import MLP
 
 class ICM(nn.Module):
@@ -72,7 +72,7 @@ class ICM(nn.Module):
         return phi_next, phi_next_pred, action_pred
 
 
-class IntrinsicConfig(NamedTuple):
+class IntrinsicSpec(NamedTuple):
     """Static (shape-fixing) part of the intrinsic module's configuration."""
 
     use_icm: bool
@@ -100,19 +100,10 @@ class IntrinsicState:
     ext_return: jp.ndarray  # (num_envs,) discounted external return of the running episode
 
 
-class IntrinsicHyper(NamedTuple):
-    """Traced scalars (can be vmapped over)."""
-
-    lr: jp.ndarray
-    beta: jp.ndarray  # ICM loss weight of the forward model
-    eta: jp.ndarray  # ICM reward scale
-    gamma: jp.ndarray  # discount of the returns whose running stds scale the rewards
-
-
 class Intrinsic:
     """Builds, rewards and trains the ICM and/or REM of one agent."""
 
-    def __init__(self, config: IntrinsicConfig, obs_size: int, action_size: int, axis_name: str | None = None):
+    def __init__(self, config: IntrinsicSpec, obs_size: int, action_size: int, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
         self.obs_size, self.action_size = obs_size, action_size
         self.inputs = None if config.inputs is None else jp.asarray(config.inputs, jp.int32)

@@ -2,17 +2,17 @@
 
 One iteration, all inside jit:
   act in all N environments (policy + decaying Gaussian noise; uniform before
-  `learning_starts`) -> step them (auto-reset) -> intrinsic bonuses of the N transitions
+  `learner.learning_starts`) -> step them (auto-reset) -> intrinsic bonuses of the N transitions
   -> fold the last `n_step` steps of each environment into one n-step transition and add
   the N of them to the replay buffer -> `updates_per_step` gradient updates of TD3 (and of
   ICM / REM, on single steps) on batches of `batch_size`, sampled at once and scanned.
 
 The bonus in the critic's targets (agents with ICM / REM; `agents/intrinsic.py` defines it):
-  weight w(t) = intrinsic_weight, constant or decaying linearly to 0 over
-  `intrinsic_decay_steps` env steps (`intrinsic_schedule`), applied when a batch is used;
-  intrinsic_value=shared: one critic learns r_ext + w(t) * bonus (n-step sums, episodic);
-  intrinsic_value=separate: a second critic output learns the bonus (td3.py);
-  intrinsic_reward=stored: the bonus as computed at collection; recomputed: from the
+  weight w(t) = intrinsic.weight, constant or decaying linearly to 0 over
+  `intrinsic.decay_steps` env steps (`intrinsic.schedule`), applied when a batch is used;
+  intrinsic.value=shared: one critic learns r_ext + w(t) * bonus (n-step sums, episodic);
+  intrinsic.value=separate: a second critic output learns the bonus (td3.py);
+  intrinsic.reward=stored: the bonus as computed at collection; recomputed: from the
   current modules and statistics for each replayed batch (one-step bonuses only).
 
 Data-parallel (built with a mesh axis name by `irm_nav.distributed`): each of
@@ -25,6 +25,7 @@ over the devices, so every device reports the same, whole-run figures.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -32,9 +33,9 @@ from flax import struct
 from jax import numpy as jp
 
 from irm_nav import collectives
-from irm_nav.agents.common import Hyper, episode_metrics, linear_schedule, marked
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig, IntrinsicHyper, IntrinsicState
-from irm_nav.agents.td3 import TD3, LearnerHyper, LearnerSpec, LearnerState
+from irm_nav.agents.common import Hyper, episode_metrics, filled, linear_schedule
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec, IntrinsicState
+from irm_nav.agents.td3 import TD3, LearnerSpec, LearnerState, TD3Hyper
 from irm_nav.envs.wrappers import AutoReset
 from irm_nav.replay import Transition, example_transition, make_buffer, n_step
 
@@ -61,71 +62,85 @@ class OffPolicyState:
     sigma: jp.ndarray  # (N,) each environment's exploration noise std, with expl_noise_per_env (else unused)
 
 
-def learner_hyper(h: Hyper, intrinsic_weight=None) -> LearnerHyper:
-    weight = h.intrinsic_weight if intrinsic_weight is None else intrinsic_weight
-    return LearnerHyper(h.actor_lr, h.critic_lr, h.tau, h.policy_noise, h.noise_clip, weight, h.intrinsic_gamma)
+def td3_hyper(h: Hyper, intrinsic_weight=None) -> TD3Hyper:
+    """One update's scalars; `intrinsic_weight`: the bonus's weight after its schedule."""
+    weight = h.intrinsic.weight if intrinsic_weight is None else intrinsic_weight
+    l = h.learner
+    return TD3Hyper(l.actor_lr, l.critic_lr, l.tau, l.policy_noise, l.noise_clip, weight, h.intrinsic.gamma)
 
 
-def intrinsic_hyper(h: Hyper) -> IntrinsicHyper:
-    return IntrinsicHyper(h.intrinsic_lr, h.icm_beta, h.icm_eta, h.intrinsic_gamma)
+def add_when(buffer, state, items: Transition, valid) -> object:
+    """`state` with `items` added if `valid` (the first n - 1 iterations have no full
+    window yet). Written always, then the write pointer is put back where `valid` is false:
+    the items then sit past the buffer's end, where nothing samples them, until the next add
+    overwrites them. A `lax.cond` would do the same, but under `jax.vmap` (several runs in
+    one program) its predicate is batched and it turns into a select that copies the whole
+    buffer at every iteration."""
+    added = buffer.add(state, items)
+    return dataclasses.replace(added, current_index=jp.where(valid, added.current_index, state.current_index),
+                               is_full=jp.where(valid, added.is_full, state.is_full))
 
 
 class OffPolicyAgent:
     def __init__(self, spec: OffPolicySpec, config, env, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
+        lc, ic = self.lc, self.ic = config.learner, config.intrinsic
         self.env = AutoReset(env)
         shards = config.devices if axis_name else 1
-        self.num_envs, self.batch_size = config.num_envs // shards, config.batch_size // shards  # this device's
+        self.num_envs, self.batch_size = config.num_envs // shards, lc.batch_size // shards  # this device's
+        self.env_steps_per_iteration = config.num_envs  # all devices' environments, one step each
         obs_size, action_size = env.observation_size, env.action_size
         uses_intrinsic = spec.use_icm or spec.use_rem
-        head = uses_intrinsic and config.intrinsic_value == "separate"
-        self.recompute = uses_intrinsic and config.intrinsic_reward == "recomputed"
-        learner = spec.learner._replace(intrinsic_head=head, layer_norm=config.critic_layernorm, atoms=config.critic_atoms,
-                                        v_min=config.critic_v_min, v_max=config.critic_v_max)
+        head = uses_intrinsic and ic.value == "separate"
+        self.recompute = uses_intrinsic and ic.reward == "recomputed"
+        learner = spec.learner._replace(intrinsic_head=head, layer_norm=lc.critic_layernorm, atoms=lc.critic_atoms,
+                                        v_min=lc.critic_v_min, v_max=lc.critic_v_max)
+        if lc.policy_delay is not None:  # else the algorithm's own: 2 for the TD3 family, 1 for DDPG
+            learner = learner._replace(policy_delay=lc.policy_delay)
         self.spec = spec = spec._replace(learner=learner)
         self.learner = TD3(spec.learner, tuple(config.hidden), obs_size, action_size, axis_name)
         self.intrinsic = None
         if uses_intrinsic:
             # the previous command's slots hold, in s', the action itself (intrinsic.py)
-            echo = set(getattr(env, "command_slots", ())) if config.intrinsic_inputs == "no_command" else set()
+            echo = set(getattr(env, "command_slots", ())) if ic.inputs == "no_command" else set()
             inputs = None if not echo else tuple(i for i in range(obs_size) if i not in echo)
             self.intrinsic = Intrinsic(
-                IntrinsicConfig(spec.use_icm, spec.use_rem, tuple(config.intrinsic_hidden), config.intrinsic_features, inputs,
-                                config.intrinsic_episodic, config.intrinsic_scale),
+                IntrinsicSpec(spec.use_icm, spec.use_rem, tuple(ic.hidden), ic.features, inputs, ic.episodic, ic.scale),
                 obs_size,
                 action_size,
                 axis_name,
             )
-        sample = config.updates_per_step * self.batch_size
-        self.buffer = make_buffer(config.buffer_size // shards, sample, min_size=self.batch_size)
-        self._example = example_transition(obs_size, action_size, step_fields=head, continued=head and not config.intrinsic_episodic)
+        sample = lc.updates_per_step * self.batch_size
+        self.buffer = make_buffer(lc.buffer_size // shards, sample, min_size=self.batch_size)
+        self._example = example_transition(obs_size, action_size, step_fields=head, continued=head and not ic.episodic)
 
     def intrinsic_weight(self, h: Hyper, env_steps: jp.ndarray) -> jp.ndarray:
-        """w(t): `intrinsic_weight`, constant or decaying linearly to 0 (`intrinsic_schedule`)."""
-        if self.config.intrinsic_schedule == "linear":
-            return linear_schedule(h.intrinsic_weight, jp.zeros_like(h.intrinsic_weight), env_steps, self.config.intrinsic_decay_steps)
-        return h.intrinsic_weight
+        """w(t): `intrinsic.weight`, constant or decaying linearly to 0 (`intrinsic.schedule`)."""
+        w = h.intrinsic.weight
+        if self.ic.schedule == "linear":
+            return linear_schedule(w, jp.zeros_like(w), env_steps, self.ic.decay_steps)
+        return w
 
     def init(self, key: jax.Array, hyper: Hyper) -> OffPolicyState:
         k_env, k_learner, k_intrinsic, k_next = jax.random.split(key, 4)
         sigma = jp.zeros(self.num_envs)
-        if self.config.expl_noise_per_env:
+        if self.lc.expl_noise_per_env:
             k_next, k_sigma = jax.random.split(k_next)
             sigma = self._draw_sigma(collectives.own_key(k_sigma, self.axis_name))
         env_state = jax.vmap(self.env.reset)(jax.random.split(collectives.own_key(k_env, self.axis_name), self.num_envs))
         intrinsic = None
         if self.intrinsic is not None:
-            intrinsic = self.intrinsic.init(k_intrinsic, self.num_envs, intrinsic_hyper(hyper))
+            intrinsic = self.intrinsic.init(k_intrinsic, self.num_envs, hyper.intrinsic)
             intrinsic = intrinsic.replace(obs_rms=intrinsic.obs_rms.update(env_state.obs, self.axis_name))
         zeros = jp.zeros(self.num_envs)
-        window = jax.tree.map(lambda x: jp.zeros((self.config.n_step, self.num_envs, *x.shape), x.dtype), self._example)
+        window = jax.tree.map(lambda x: jp.zeros((self.lc.n_step, self.num_envs, *x.shape), x.dtype), self._example)
         return OffPolicyState(
             env_state=env_state,
-            learner=self.learner.init(k_learner, learner_hyper(hyper)),
+            learner=self.learner.init(k_learner, td3_hyper(hyper)),
             intrinsic=intrinsic,
             buffer=self.buffer.init(self._example),
             window=window,
-            window_done=jp.zeros((self.config.n_step, self.num_envs)),
+            window_done=jp.zeros((self.lc.n_step, self.num_envs)),
             hyper=hyper,
             rng=k_next,
             env_steps=jp.zeros((), jp.int32),
@@ -135,16 +150,16 @@ class OffPolicyAgent:
         )
 
     def _draw_sigma(self, key):
-        low, high = self.config.expl_noise_per_env
+        low, high = self.lc.expl_noise_per_env
         return jax.random.uniform(key, (self.num_envs,), minval=low, maxval=high)
 
-    def device_local(self, state: OffPolicyState) -> OffPolicyState:
+    def per_device(self, state: OffPolicyState) -> OffPolicyState:
         """True where each device holds its own leaves in data-parallel training: its
         environments, their episodes and n-step windows, its replay shard."""
-        local = marked(state, False).replace(
-            env_state=marked(state.env_state, True),
-            buffer=marked(state.buffer, True),
-            window=marked(state.window, True),
+        local = filled(state, False).replace(
+            env_state=filled(state.env_state, True),
+            buffer=filled(state.buffer, True),
+            window=filled(state.window, True),
             window_done=True,
             episode_return=True,
             episode_intrinsic=True,
@@ -159,18 +174,29 @@ class OffPolicyAgent:
         params = state.learner.actor
         return lambda obs: self.learner.actor.apply(params, obs)
 
+    def updates(self, state: OffPolicyState) -> jp.ndarray:
+        """Gradient updates (of the critic) so far."""
+        return state.learner.critic_updates
+
+    def params(self, state: OffPolicyState) -> dict:
+        """The trained parameters by module, for the divergence check."""
+        out = {"actor": state.learner.actor, "critic": state.learner.critic}
+        if state.intrinsic is not None:
+            out.update(ICM=state.intrinsic.icm_params, REM=state.intrinsic.rem_params)
+        return out
+
     def iteration(self, state: OffPolicyState) -> tuple[OffPolicyState, dict]:
-        cfg, h = self.config, state.hyper
+        cfg, lc, h = self.config, self.lc, state.hyper
         rng, *keys = jax.random.split(state.rng, 5)
         k_noise, k_random, k_sample, k_update = (collectives.own_key(k, self.axis_name) for k in keys)
         obs = state.env_state.obs
-        if cfg.expl_noise_per_env:  # FastTD3's: a std per environment, drawn again when its episode ends
+        if lc.expl_noise_per_env:  # FastTD3's: a std per environment, drawn again when its episode ends
             sigma = state.sigma[:, None]
         else:
-            sigma = linear_schedule(h.expl_noise_start, h.expl_noise_end, state.env_steps, cfg.expl_noise_decay_steps)
+            sigma = linear_schedule(h.learner.expl_noise_start, h.learner.expl_noise_end, state.env_steps, lc.expl_noise_decay_steps)
         noisy = jp.clip(self.learner.act(state.learner, obs) + sigma * jax.random.normal(k_noise, (self.num_envs, 2)), -1.0, 1.0)
         uniform = jax.random.uniform(k_random, (self.num_envs, 2), minval=-1.0, maxval=1.0)
-        action = jp.where(state.env_steps < cfg.learning_starts, uniform, noisy)
+        action = jp.where(state.env_steps < lc.learning_starts, uniform, noisy)
 
         env_state = jax.vmap(self.env.step)(state.env_state, action)
         next_obs, done = env_state.info["last_obs"], env_state.done
@@ -179,10 +205,10 @@ class OffPolicyAgent:
         intrinsic, metrics = state.intrinsic, {}
         bonus = weighted = jp.zeros(self.num_envs)
         if self.intrinsic is not None:
-            bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, intrinsic_hyper(h))
+            bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, h.intrinsic)
             # no bonus before learning starts: the modules are untrained, and the normalisers,
             # whose first estimates come from a few steps of returns, warm up meanwhile
-            bonus = jp.where(state.env_steps >= cfg.learning_starts, bonus, 0.0)
+            bonus = jp.where(state.env_steps >= lc.learning_starts, bonus, 0.0)
             weight = self.intrinsic_weight(h, state.env_steps)
             weighted = weight * bonus
             metrics["intrinsic/weight"] = weight
@@ -197,14 +223,10 @@ class OffPolicyAgent:
         window = jax.tree.map(push, state.window, single)
         window_done = push(state.window_done, done)
         env_steps = state.env_steps + cfg.num_envs  # all devices' environments
-        buffer = jax.lax.cond(  # the first n - 1 iterations have no full window yet
-            env_steps >= cfg.n_step * cfg.num_envs,
-            lambda: self.buffer.add(state.buffer, n_step(window, window_done, h.discount)),
-            lambda: state.buffer,
-        )
+        buffer = add_when(self.buffer, state.buffer, n_step(window, window_done, h.discount), env_steps >= lc.n_step * cfg.num_envs)
 
         learner, intrinsic, update_metrics = jax.lax.cond(
-            (env_steps >= cfg.learning_starts) & collectives.every(self.buffer.can_sample(buffer), self.axis_name),  # holds a batch
+            (env_steps >= lc.learning_starts) & collectives.every(self.buffer.can_sample(buffer), self.axis_name),  # holds a batch
             lambda: self._updates(state.learner, intrinsic, buffer, h, env_steps, k_sample, k_update),
             lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h, env_steps)),
         )
@@ -228,30 +250,30 @@ class OffPolicyAgent:
             env_steps=env_steps,
             episode_return=episode_return,
             episode_intrinsic=episode_intrinsic,
-            sigma=jp.where(done > 0, self._draw_sigma(jax.random.fold_in(k_noise, 1)), state.sigma) if cfg.expl_noise_per_env else state.sigma,
+            sigma=jp.where(done > 0, self._draw_sigma(jax.random.fold_in(k_noise, 1)), state.sigma) if lc.expl_noise_per_env else state.sigma,
         )
         return new_state, metrics
 
     def _updates(self, learner, intrinsic, buffer, h: Hyper, env_steps, k_sample, k_update):
         """`updates_per_step` updates on batches sampled together and scanned over."""
-        cfg = self.config
+        updates = self.lc.updates_per_step
         sample = self.buffer.sample(buffer, k_sample).experience
-        batches = jax.tree.map(lambda x: x.reshape(cfg.updates_per_step, self.batch_size, *x.shape[1:]), sample)
+        batches = jax.tree.map(lambda x: x.reshape(updates, self.batch_size, *x.shape[1:]), sample)
         weight = self.intrinsic_weight(h, env_steps)
 
         def one(carry, inputs):
             learner, intrinsic = carry
             batch, key = inputs
-            learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, learner_hyper(h, weight))
+            learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, td3_hyper(h, weight))
             if self.intrinsic is not None:
-                intrinsic, more = self.intrinsic.update(intrinsic, batch.obs, batch.action, batch.step_obs, intrinsic_hyper(h))
+                intrinsic, more = self.intrinsic.update(intrinsic, batch.obs, batch.action, batch.step_obs, h.intrinsic)
                 metrics = {**metrics, **more}
             return (learner, intrinsic), metrics
 
-        keys = jax.random.split(k_update, cfg.updates_per_step)
+        keys = jax.random.split(k_update, updates)
         (learner, intrinsic), metrics = jax.lax.scan(one, (learner, intrinsic), (batches, keys))
         metrics = collectives.mean({f"update/{k}": jp.mean(v) for k, v in metrics.items()}, self.axis_name)
-        metrics["count/updates"] = jp.asarray(cfg.updates_per_step, jp.float32)
+        metrics["count/updates"] = jp.asarray(updates, jp.float32)
         metrics["count/update_iterations"] = jp.ones(())
         return learner, intrinsic, metrics
 
@@ -262,7 +284,7 @@ class OffPolicyAgent:
         if self.intrinsic is None:
             return batch
         if self.recompute:
-            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs, h.icm_eta)
+            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs, h.intrinsic.eta)
             batch = batch._replace(intrinsic=now, step_intrinsic=None if batch.step_intrinsic is None else now)
         if self.spec.learner.intrinsic_head:
             return batch

@@ -48,8 +48,8 @@ class LearnerSpec(NamedTuple):
     v_max: float = 150.0
 
 
-class LearnerHyper(NamedTuple):
-    """Traced scalars (can be vmapped over)."""
+class TD3Hyper(NamedTuple):
+    """Traced scalars of one update (can be vmapped over)."""
 
     actor_lr: jp.ndarray
     critic_lr: jp.ndarray
@@ -80,7 +80,7 @@ class TD3:
         self.support = jp.linspace(spec.v_min, spec.v_max, spec.atoms) if spec.atoms else None
         self.obs_size, self.action_size = obs_size, action_size
 
-    def init(self, key: jax.Array, hyper: LearnerHyper) -> LearnerState:
+    def init(self, key: jax.Array, hyper: TD3Hyper) -> LearnerState:
         k_actor, k_critic = jax.random.split(key)
         obs, action = jp.zeros((1, self.obs_size)), jp.zeros((1, self.action_size))
         actor = self.actor.init(k_actor, obs)
@@ -98,7 +98,7 @@ class TD3:
     def act(self, state: LearnerState, obs: jp.ndarray) -> jp.ndarray:
         return self.actor.apply(state.actor, obs)
 
-    def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper: LearnerHyper):
+    def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper: TD3Hyper):
         """One critic step on `batch`, whose `reward` is what the (external) value learns;
         every `policy_delay`-th call also an actor step and Polyak targets. With the
         intrinsic head, `batch.step_intrinsic`, `step_terminal` and the bootstrap observation

@@ -1,4 +1,4 @@
-"""Environment registry: `make(name, **overrides)`, `make_from_spec(spec, overrides)` and `names()`.
+"""Environment registry: `make(name, **overrides)`, `build(name, config)`, `make_from_spec(spec, config)` and `names()`.
 
 Each scene is one module with a `default_config()` and its environment class. Every
 environment is also registered with Brax (`brax.envs.get_environment(name, **overrides)`).
@@ -41,6 +41,14 @@ def make(name: str, **overrides) -> NavEnv:
     return env_class(replace_checked(config_fn(), **overrides))
 
 
+def build(name: str, config: NavConfig) -> NavEnv:
+    """Builds environment `name` from a config of its type (`default_config(name)`, changed)."""
+    env_class, config_fn = _lookup(name)
+    if type(config) is not type(config_fn()):
+        raise ConfigError(f"{name} takes a {type(config_fn()).__name__}, got a {type(config).__name__}")
+    return env_class(config)
+
+
 def parse_spec(spec: str) -> tuple[str, dict]:
     """A scene spec, `name` or `name:layouts` (scenes with layout pools: `procedural_maze:test`),
     as (name, the overrides it stands for); one-line errors for unknown names and pools."""
@@ -53,12 +61,16 @@ def parse_spec(spec: str) -> tuple[str, dict]:
     return name, {"layouts": coerce("layouts", pool, hints["layouts"])}
 
 
-def make_from_spec(spec: str, overrides: dict) -> NavEnv:
-    """Builds the scene of `spec` with those `overrides` its config has, but for `scene`: how
+def make_from_spec(spec: str, config: NavConfig, trained_on: str) -> NavEnv:
+    """Builds the scene of `spec` with the fields that `config` (of scene `trained_on`)
+    changed from that scene's defaults, where the new scene has them, but for `scene`: how
     a policy trained on one scene is tested on another with the same observation."""
     name, own = parse_spec(spec)
+    base = default_config(trained_on)
     fields = {f.name for f in dataclasses.fields(default_config(name))} - {"scene"}
-    return make(name, **{**{k: v for k, v in overrides.items() if k in fields}, **own})
+    changed = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
+               if f.name in fields and getattr(config, f.name) != getattr(base, f.name)}
+    return make(name, **{**changed, **own})
 
 
 def _lookup(name: str):
@@ -70,4 +82,4 @@ def _lookup(name: str):
 for _name in _REGISTRY:
     brax_envs.register_environment(_name, lambda _n=_name, **kw: make(_n, **kw))
 
-__all__ = ["COLLISION", "GOAL", "RUNNING", "TIMEOUT", "NavConfig", "NavEnv", "default_config", "make", "make_from_spec", "names", "parse_spec"]
+__all__ = ["COLLISION", "GOAL", "RUNNING", "TIMEOUT", "NavConfig", "NavEnv", "build", "default_config", "make", "make_from_spec", "names", "parse_spec"]

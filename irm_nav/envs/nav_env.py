@@ -74,10 +74,9 @@ class NavConfig:
     lidar_fov_deg: float = 180.0
     lidar_max_range: float = 10.0  # m; beams that hit nothing read this
     lidar_noise_std: float = 0.0  # m, Gaussian noise on each beam that hits
-    # ray caster: batched (irm_nav.raycast, walls cast one by one), broadcast (irm_nav.raycast,
-    # every geom broadcast: the older form, kept to compare the two on each card) or mjx
-    # (vmapped mjx.ray, the reference)
-    lidar_impl: sensors.LidarImpl = "batched"
+    # the ray caster (irm_nav/sensors.py): unrolled (a type's few static geoms cast one by one),
+    # broadcast (all of a type's geoms tested together) or mjx (vmapped mjx.ray, the reference)
+    lidar_impl: sensors.LidarImpl = "unrolled"
     n_bins: int = 20  # lidar sectors in the observation (min-pooled)
     normalize_obs: bool = False  # scale the observation to about [-1, 1] for networks
     max_steps: int = 300  # control steps before a timeout (a truncation, not a terminal)
@@ -194,8 +193,8 @@ class NavEnv(Env):
         self._traction_geoms = np.array([m.geom(name).id for name in _TRACTION_GEOMS]) if config.friction_range else None
         try:
             # the planar base turns about z only, so its lidar's beams stay exactly horizontal
-            level = config.dynamics == "planar"
-            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=self._robot_bodies, mjx_model=self.mjx_model, level=level)
+            horizontal = config.dynamics == "planar"
+            self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=self._robot_bodies, mjx_model=self.mjx_model, horizontal=horizontal)
         except ValueError as error:
             raise ConfigError(f"scene {config.scene!r}: {error}") from error
         self._lidar_site = m.site("lidar").id

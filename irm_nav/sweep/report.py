@@ -1,4 +1,4 @@
-"""The tables and figures of a sweep, from its saved cells (`experiments.sweep` writes them).
+"""The tables and figures of a sweep, from its saved cells (irm_nav.sweep.store writes them).
 
 A setting is a scene x reward mode; its rows are its cells (a method, with the list values
 it was trained with). Over the seeds of a cell each figure gets its mean with a 95 %
@@ -53,12 +53,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.show_scene import draw_scene  # noqa: E402
-from irm_nav import envs, records, train  # noqa: E402
-from irm_nav.config import replace_checked  # noqa: E402
+from irm_nav import envs, records  # noqa: E402
+from irm_nav.drawing import draw_scene  # noqa: E402
 from irm_nav.envs import COLLISION, GOAL  # noqa: E402
 from irm_nav.evaluation import episode_starts  # noqa: E402
 from irm_nav.stats import mean_or_nan, t_interval, wilson_interval  # noqa: E402
+from irm_nav.sweep.store import other_scenes  # noqa: E402
+from irm_nav.training.config import config_from_json  # noqa: E402
+from irm_nav.training.trainer import make_env  # noqa: E402
 
 # (key in `seed_figures`, column, scale and format in the markdown table, upper bound of the
 # figure: t intervals over a few seeds are clipped to [0, bound])
@@ -195,8 +197,8 @@ def aggregate(groups: dict[str, list[dict]], reps: int, reference: str = "td3") 
             limits = {"episodes": row["episodes_per_seed"], "max_steps": _env_config(cell["config"]).max_steps}
             row.update(_figures(seed_figures(cell), limits, reps))
             # the eval scenes keep the training env's max_steps and the cell's eval_episodes
-            row["elsewhere"] = {spec: _figures(seed_figures({**cell, "per_seed": per_seed}), limits, reps)
-                                for spec, per_seed in cell.get("elsewhere", {}).items()}
+            row["other_scenes"] = {spec: _figures(seed_figures({**cell, "per_seed": per_seed}), limits, reps)
+                                   for spec, per_seed in other_scenes(cell).items()}
             row["paired"] = paired_differences(cell, ref) if ref is not None and ref is not cell else None
             row["reference"] = None if ref is None else cell_label(ref)
             row["exploration"] = exploration(cell)
@@ -324,13 +326,13 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
         detour = setting[0]["detour_pairs"]
         lines += [
             f"## {label}", "",
-            f"{config['eval_episodes']} test episodes per seed (start/goal pairs from eval_seed {config['eval_seed']}"
-            f"{', detour pairs only' if config.get('eval_pairs') == 'detour' else ''}, "
+            f"{config['eval']['episodes']} test episodes per seed (start/goal pairs from eval_seed {config['eval']['seed']}"
+            f"{', detour pairs only' if config['eval'].get('pairs') == 'detour' else ''}, "
             f"at most {_env_config(config).max_steps} steps, deterministic policy), {setting[0]['seeds']} seeds per cell, "
             f"{config['total_env_steps']:,} training env steps per seed, trained on {', '.join(_trained_on(cells))}. "
             "timeouts: episodes of a test that hit the step limit; a row of 1 run (a deterministic reference policy) "
             "gives the 95 % interval over its test episodes (Wilson for rates) instead"
-            + (f"; detour: the {detour} pairs whose shortest path is >= {config.get('detour_ratio', 1.3)}x the straight line."
+            + (f"; detour: the {detour} pairs whose shortest path is >= {config['eval'].get('detour_ratio', 1.3)}x the straight line."
                if detour is not None else "."), "",
         ]
         specs = _specs(setting)
@@ -344,7 +346,7 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
             lines += [f"{caption}:", "", "| cell | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
             for row in setting:
                 cells_text = [_estimate(row[key], statistic, scale, fmt, row["seeds"]) for key, _, scale, fmt, _ in TABLE]
-                cells_text += [_estimate(row["elsewhere"][spec][key], statistic, scale, fmt, row["seeds"]) for spec, (key, _, scale, fmt, _) in extra]
+                cells_text += [_estimate(row["other_scenes"][spec][key], statistic, scale, fmt, row["seeds"]) for spec, (key, _, scale, fmt, _) in extra]
                 lines.append(f"| {row['label']} | " + " | ".join(cells_text) + " |")
             lines.append("")
         lines += _paired_markdown(setting) + _exploration_markdown(setting)
@@ -394,7 +396,7 @@ def _trained_on(cells: list[dict]) -> list[str]:
 
 def _specs(rows: list[dict]) -> list[str]:
     """The eval scenes (every cell of a sweep was tested on the same: `sweep.is_done`)."""
-    return list(rows[0]["elsewhere"]) if rows else []
+    return list(rows[0]["other_scenes"]) if rows else []
 
 
 def _estimate(figure: dict, statistic: str, scale: float, fmt: str, seeds: int) -> str:
@@ -425,7 +427,7 @@ def table_csv(rows: list[dict], smoke: bool) -> str:
     for row in rows:
         line = ["smoke" if smoke else "sweep", row["scene"], row["reward_mode"], ";".join(f"{k}={v}" for k, v in row["values"].items()),
                 row["method"], row["seeds"], row["episodes_per_seed"], row["detour_pairs"]]
-        for figures in [row, *(row["elsewhere"][spec] for spec in specs)]:
+        for figures in [row, *(row["other_scenes"][spec] for spec in specs)]:
             for key, *_ in TABLE:
                 f = figures[key]
                 line += [f["mean"], *f["ci"], f["iqm"], *f["iqm_ci"], f["seeds_defined"]]
@@ -527,13 +529,12 @@ def trajectories(groups: dict, rows: list[dict]):
 
 def _test_starts(config: dict, keys: list):
     """The env of a cell and the reset states of the test episodes of `keys`."""
-    env = train.make_env(train.config_from_json(config))
+    env = make_env(config_from_json(config))
     return env, episode_starts(env, jp.asarray(np.asarray(keys, np.uint32)))
 
 
 def _env_config(config: dict) -> envs.NavConfig:
-    config = train.config_from_json(config)
-    return replace_checked(envs.default_config(config.env), **config.env_kwargs())
+    return config_from_json(config).env
 
 
 def _grid(rows: int, cols: int, width: float, height: float):

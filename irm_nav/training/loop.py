@@ -1,0 +1,140 @@
+"""The training loop: the impure part around the pure trainer (progress, logs, checkpoints,
+held-out evaluation, the compile cache's counts)."""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import jax
+
+from irm_nav import compile_cache, evaluation, multihost, records
+from irm_nav.checkpoint import Checkpointer, load_config, save_config
+from irm_nav.compile_cache import CompileCounter
+from irm_nav.config import ConfigError
+from irm_nav.training.config import TrainConfig, config_from_json, config_to_json, run_name
+from irm_nav.training.make import make_train
+from irm_nav.training.metrics import TrainingDiverged, find_nan, summarize_call
+from irm_nav.training.trainer import make_evaluate, make_test_set, summarize_test
+
+
+def _specs(tree):
+    """Shapes, dtypes, placements and weak types of a state's leaves, for lowering a program
+    without touching (possibly donated) buffers."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding, weak_type=x.aval.weak_type), tree)
+
+
+def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, resume: bool = False, progress: bool = True) -> dict:
+    """Trains with logging and checkpoints; returns the final summary (also in summary.json).
+
+    The programs are compiled ahead of the loop (`lower().compile()`): the initial state's
+    and the training call's on the critical path, the evaluation's on a worker thread while
+    the first calls train. `compile` in the summary holds what that cost and how many
+    programs came from the persistent cache (irm_nav.compile_cache)."""
+    from tqdm import tqdm
+
+    from irm_nav.logger import Logger
+
+    run_dir = Path(out) / (name or run_name(config))
+    if resume:
+        config = config_from_json(load_config(run_dir))
+    elif (run_dir / "checkpoints").exists():
+        raise ConfigError(f"{run_dir} already holds a run; pass --resume to continue it, or choose another OUT/RUN")
+    counter = CompileCounter().__enter__()
+    t_start = time.perf_counter()
+    trainer = make_train(config)
+    primary = multihost.is_primary()  # with several hosts one process writes the logs (orbax coordinates the checkpoints)
+    if primary:
+        save_config(run_dir, config_to_json(config))
+    checkpointer = Checkpointer(run_dir)
+    key = jax.random.PRNGKey(config.seed)
+    state = jax.jit(trainer.init).lower(key).compile()(key)
+    calls_done = 0
+    if resume and checkpointer.latest_step() is not None:
+        calls_done = checkpointer.latest_step()
+        state = checkpointer.restore(state)
+        print(f"resumed {run_dir} after call {calls_done} ({int(state.env_steps):,} env steps)")
+    interval = jax.jit(trainer.interval, donate_argnums=0).lower(_specs(state)).compile()
+    startup_s = time.perf_counter() - t_start  # the env and agent built, init run, the call compiled
+
+    def prepare_test(specs):  # the test pairs' shortest paths and the test program, while training starts
+        test_set = make_test_set(trainer)
+        return test_set, make_evaluate(trainer, test_set).lower(specs).compile()
+
+    compiler = ThreadPoolExecutor(max_workers=1)
+    evaluate_later = compiler.submit(prepare_test, _specs(state))
+    logger = Logger(run_dir, enabled=primary, resume_after=int(state.env_steps) if calls_done else None)
+    bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not (progress and primary), unit="call", dynamic_ncols=True)
+    last_save = time.perf_counter()
+    reached_target_s = None
+    eval_summary, waited_s = {}, 0.0
+
+    def evaluate(state):
+        nonlocal waited_s
+        t0 = time.perf_counter()
+        test_set, program = evaluate_later.result()  # prepared meanwhile; a wait for it counts as startup
+        waited_s += time.perf_counter() - t0
+        return summarize_test(jax.device_get(program(state)), test_set)
+
+    try:
+        for call in range(calls_done, trainer.num_calls):
+            t0 = time.perf_counter()
+            state, metrics = interval(state)
+            metrics = jax.device_get(metrics)
+            dt = time.perf_counter() - t0
+            summary = summarize_call(metrics)
+            problem = find_nan(summary, trainer.agent.params(state))
+            if problem:
+                raise TrainingDiverged(f"training diverged at call {call + 1}: {problem}; the last good checkpoint is kept in {checkpointer.dir}")
+            env_steps = int(state.env_steps)
+            summary.update({"time/wall_s": logger.resumed_wall_s + time.perf_counter() - t_start, "time/env_steps_per_s": metrics["count/env_steps"] / dt, "time/updates_per_s": summary["updates"] / dt})
+            last = call + 1 == trainer.num_calls
+            evaluate_now = last or (config.eval.every_calls and (call + 1) % config.eval.every_calls == 0)
+            eval_summary = evaluate(state) if evaluate_now else {}
+            summary.update({f"eval/{k}": float(eval_summary.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass", "spl")})
+            summary.update({f"eval/detour_{k}": float(eval_summary.get("detour", {}).get(k, math.nan)) for k in evaluation.DETOUR_FIGURES})
+            logger.write(env_steps, summary)
+            bar.update(1)
+            bar.set_postfix_str(
+                f"{summary['time/env_steps_per_s'] / 1e3:,.0f}k steps/s  return {summary['train/episode_return']:.1f}  "
+                f"success {summary['train/success_rate']:.2f}  bonus share {summary['train/intrinsic_share']:.3f}"
+                + (f"  held-out success {eval_summary['success_rate']:.2f}" if eval_summary else "")
+            )
+            target_hit = config.eval.target_success and eval_summary and eval_summary["success_rate"] >= config.eval.target_success
+            if target_hit and reached_target_s is None:
+                reached_target_s = time.perf_counter() - t_start
+            if last or target_hit or time.perf_counter() - last_save >= config.checkpoint_every_s:
+                checkpointer.save(call + 1, state)
+                last_save = time.perf_counter()
+            if target_hit:
+                break
+        if not eval_summary:
+            eval_summary = evaluate(state)
+    finally:
+        bar.close()
+        logger.close()
+        checkpointer.close()
+        compiler.shutdown(wait=True)
+        counter.__exit__()
+    result = {
+        "run": str(run_dir),
+        "config": config_to_json(config),
+        "env_steps": int(state.env_steps),
+        "updates": int(trainer.agent.updates(state)),
+        "wall_s": time.perf_counter() - t_start,
+        "time_to_target_s": reached_target_s,
+        # startup: building the env and agent and compiling (or loading) the programs, as far as training waited for it
+        "compile": {**counter.summary(), "startup_s": startup_s + waited_s, "cache": compile_cache.active_folder()},
+        "eval": eval_summary,
+        "device": records.device(),
+    }
+    if primary:
+        records.write_json(run_dir / "summary.json", result)
+    detour = eval_summary["detour"]
+    print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s (startup {result['compile']['startup_s']:.0f} s, "
+          f"{counter.hits} of {counter.requests} programs from the cache); held-out success {eval_summary['success_rate']:.3f} "
+          f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes; "
+          f"on the {detour['episodes']} detour pairs: success {detour['success_rate']:.3f}, timeouts {detour['timeouts']}); logs in {run_dir}")
+    return result

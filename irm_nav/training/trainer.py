@@ -1,0 +1,86 @@
+"""One device's training functions, pure and jittable (`device_trainer`), and the test of
+a trainer's policy on held-out pairs.
+
+    init(key, hyper)  -> state                       pure
+    interval(state)   -> (state, metrics)            pure: `iterations_per_call` iterations in lax.scan,
+                                                     one logging interval
+    train(key, hyper) -> (state, metrics per call)   pure: init + every interval in lax.scan, so
+                                                     jax.vmap(train) runs several seeds / hyperparameters
+                                                     in one program
+
+Built with a mesh axis name, the functions are one device's share of data-parallel
+training (irm_nav.distributed): their collectives run over that axis.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, NamedTuple
+
+import jax
+
+from irm_nav import envs, evaluation
+from irm_nav.agents import make_agent
+from irm_nav.evaluation import TestSet
+from irm_nav.training.config import TrainConfig
+from irm_nav.training.metrics import reduce_metrics
+
+
+class Trainer(NamedTuple):
+    config: TrainConfig
+    env: envs.NavEnv
+    agent: object
+    init: Callable
+    interval: Callable
+    train: Callable
+    num_calls: int
+
+
+def make_env(config: TrainConfig) -> envs.NavEnv:
+    return envs.build(config.env_name, config.env)
+
+
+def env_steps_per_call(config: TrainConfig) -> int:
+    """Env steps (all environments together) of one `interval`; an a3c iteration steps n times."""
+    per_iteration = config.num_envs * (config.a3c.n_steps if config.algo == "a3c" else 1)
+    return per_iteration * config.iterations_per_call
+
+
+def device_trainer(config: TrainConfig, env: envs.NavEnv | None = None, axis_name: str | None = None) -> Trainer:
+    """The training functions of `config` on one device, or (with `axis_name`) of one
+    device's share of data-parallel training."""
+    config.check()
+    env = env or make_env(config)
+    agent = make_agent(config, env, axis_name)
+    num_calls = max(1, math.ceil(config.total_env_steps / (agent.env_steps_per_iteration * config.iterations_per_call)))
+
+    def init(key, hyper=None):
+        return agent.init(key, config.hyper() if hyper is None else hyper)
+
+    def interval(state):
+        state, metrics = jax.lax.scan(lambda s, _: agent.iteration(s), state, None, length=config.iterations_per_call)
+        return state, reduce_metrics(metrics)
+
+    def train(key, hyper=None):
+        return jax.lax.scan(lambda s, _: interval(s), init(key, hyper), None, length=num_calls)
+
+    return Trainer(config, env, agent, init, interval, train, num_calls)
+
+
+def make_test_set(trainer: Trainer, env: envs.NavEnv | None = None) -> TestSet:
+    """The held-out test set of the config (eval.seed, eval.episodes, eval.pairs,
+    eval.detour_ratio) in `env` (default: the trainer's), with shortest paths and detour pairs."""
+    e = trainer.config.eval
+    return evaluation.make_test_set(env or trainer.env, e.seed, e.episodes, e.pairs, e.detour_ratio)
+
+
+def make_evaluate(trainer: Trainer, test_set: TestSet, trace: int = 0):
+    """A jitted (state) -> per-episode arrays: the deterministic policy on the test set's
+    episodes (the same pairs at every evaluation); `trace` also records the path of the
+    first episodes (`run_episodes`)."""
+    return jax.jit(lambda state: evaluation.run_episodes(trainer.env, trainer.agent.policy(state), test_set.keys, trace))
+
+
+def summarize_test(episodes: dict, test_set: TestSet) -> dict:
+    """The test figures, with SPL and the detour pairs' rates."""
+    return evaluation.summarize(episodes, test_set.shortest, test_set.detour)
