@@ -13,11 +13,12 @@
 #             reference: the reference policies on every scene (and procedural_maze's held-out mazes)
 #     WEIGHT  the intrinsic weight chosen from e1 (e2 and table)
 set -eu
+budget=${BUDGET_S:-0}
 scale=${1:?SCALE cpu|gpu}; part=${2:?PART e1|e2|table|reference}; weight=${3:-}
 out=${OUT:-results/study_$scale}
 py=${PYTHON:-python3}
 case $scale in
-  cpu) size=(PRESET=cpu EPISODES=1000 learner.expl_noise_decay_steps=200000)
+  cpu) size=(PRESET=cpu BUDGET_S=$budget EPISODES=1000 learner.expl_noise_decay_steps=200000)
        steps=250000; probe_steps=200000; rewards=dense; a3c="a3c:a3c.minibatches=16" ;;
   gpu) size=(PRESET=gpu BUDGET_S=${BUDGET_S:-480}); steps=12000000; probe_steps=6000000; rewards=dense,sparse
        a3c="a3c:a3c.minibatches=10" ;;
