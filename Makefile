@@ -47,8 +47,8 @@ bench: install
 	$(PY) -m experiments.bench $(ARGS)
 
 scenes: install
-	for s in static_maze random_boxes empty dynamic_obstacles procedural_maze; do JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=$$s; done
-	JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=procedural_maze LAYOUTS=test OUT=docs/images/procedural_maze_test.png
+	for s in static_maze random_boxes empty dynamic_obstacles procedural_maze trap_probe; do JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=$$s; done
+	JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=procedural_maze layouts=test OUT=docs/images/procedural_maze_test.png
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -26,7 +26,7 @@ COMMAND = cli.Command(
         "STEPS": cli.Option("env steps of all environments together", "total_env_steps"),
         "NUM_ENVS": cli.Option("environments stepped together", "num_envs"),
         "DEVICES": cli.Option("split the environments and replay over this many devices (data parallel; over several hosts "
-                              "it counts all their devices: docs/SCALING.md)", "devices"),
+                              "it counts all their devices: docs/SWEEP.md, Scaling out)", "devices"),
         "PRESET": cli.Option("gpu | cpu | paper | test; default: gpu on a GPU, cpu otherwise (irm_nav/training/config.py)"),
         "OUT": cli.Option("the folder of run folders (default runs)"),
         "RUN": cli.Option("the run folder's name (default <env>-<algo>-s<seed>)"),

@@ -67,7 +67,7 @@ def test_environments_are_split_over_the_devices_and_parameters_replicated(shard
         assert leaf.sharding.is_fully_replicated and len(leaf.sharding.device_set) == DEVICES
     if hasattr(state, "buffer"):
         shards = state.buffer.experience.obs.shape  # (devices, ..., capacity of a shard, obs)
-        assert shards[0] == DEVICES and np.prod(shards[1:-1]) == trainer.config.buffer_size // DEVICES  # one replay shard per device
+        assert shards[0] == DEVICES and np.prod(shards[1:-1]) == trainer.config.learner.buffer_size // DEVICES  # one replay shard per device
 
 
 def test_a_checkpoint_of_a_sharded_state_restores_split_as_it_was(sharded_and_simulated, tmp_path):
@@ -94,7 +94,7 @@ def test_runs_split_over_devices_equal_the_vmapped_runs_on_one():
         state = runs.init(keys, hypers)
         curves = []
         for _ in range(trainer.num_calls):
-            state, metrics = runs.chunk(state)
+            state, metrics = runs.interval(state)
             curves.append(jax.device_get(metrics))
         results[devices] = (state, curves, jax.device_get(runs.evaluate(state)))
     (split, split_curves, split_actor), (alone, curves, actor) = results[DEVICES], results[1]

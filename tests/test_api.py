@@ -1,6 +1,9 @@
 """The environment API: registry, errors, Brax compatibility, determinism, batched rollouts."""
 
+from pathlib import Path
+
 import jax
+import mujoco
 import numpy as np
 import pytest
 from brax import envs as brax_envs
@@ -52,6 +55,33 @@ def test_malformed_scene_file_names_file_and_mujoco_message(tmp_path):
     with pytest.raises(ConfigError) as error:
         envs.make("static_maze", scene=str(bad))
     assert str(bad) in str(error.value) and "XML" in str(error.value)
+
+
+def test_custom_scene_written_anywhere_includes_the_package_assets(tmp_path):
+    # docs/examples/one_wall.xml includes arena.xml and p3dx.xml by name; copied elsewhere,
+    # it still loads, with the arena's outer walls and its own wall where the file puts it
+    scene = tmp_path / "elsewhere" / "one_wall.xml"
+    scene.parent.mkdir()
+    scene.write_text((Path(__file__).parents[1] / "docs" / "examples" / "one_wall.xml").read_text())
+    env = envs.make("empty", scene=str(scene))
+    assert len(env.obstacles.geom_ids) == len(envs.make("empty").obstacles.geom_ids) + 1
+    data = mujoco.MjData(env.mj_model)
+    mujoco.mj_forward(env.mj_model, data)
+    geom = np.zeros(1, np.int32)
+    # a horizontal ray from the origin at wall height, robot excluded: the wall's west face
+    distance = mujoco.mj_ray(env.mj_model, data, np.array([0, 0, 0.25]), np.array([1.0, 0, 0]), np.array([1, 0, 0, 0, 0, 0], np.uint8),
+                             1, env.mj_model.body("base").id, geom)
+    assert abs(distance - 1.95) < 1e-6 and env.mj_model.geom(geom[0]).name == "wall"
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert np.isfinite(np.asarray(state.obs)).all()
+
+
+def test_unknown_include_is_one_line(tmp_path):
+    scene = tmp_path / "bad_include.xml"
+    scene.write_text('<mujoco><include file="arena.xml"/><include file="nowhere.xml"/></mujoco>')
+    with pytest.raises(ConfigError) as error:
+        envs.make("empty", scene=str(scene))
+    assert "nowhere.xml" in str(error.value) and "arena.xml, p3dx.xml" in str(error.value) and "\n" not in str(error.value)
 
 
 def test_string_overrides_are_parsed():

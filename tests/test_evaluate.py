@@ -16,7 +16,7 @@ def test_evaluate_writes_every_figure(tiny_run, tmp_path, capsys):
     result = evaluate.main([f"RUN={run_dir}", "ALGO=irm_td3", "ENV=empty", "EPISODES=24", f"OUT={tmp_path / 'eval.json'}"])
     saved = json.loads((tmp_path / "eval.json").read_text())
     assert (saved["checkpoint_step"], saved["env_steps"], saved["algo"], saved["env"]) == (2, 1600, "irm_td3", "empty")
-    assert saved["protocol"] == {"episodes": 24, "eval_seed": config.eval_seed, "max_steps": 60, "policy": "deterministic", "pairs": "all", "detour_ratio": 1.3}
+    assert saved["protocol"] == {"episodes": 24, "eval_seed": config.eval.seed, "max_steps": 60, "policy": "deterministic", "pairs": "all", "detour_ratio": 1.3}
     figures = saved["metrics"]
     for metric in METRICS:
         assert metric.key in figures and len(figures[f"{metric.key}_ci"]) == 2, metric.key

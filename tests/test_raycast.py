@@ -131,7 +131,7 @@ def test_zoo_selects_the_visible_geoms(zoo):
 
 def test_unsupported_geom_type_is_named():
     model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom name="post" type="cylinder" size="0.1 0.5"/></worldbody></mujoco>')
-    with pytest.raises(ValueError, match="'post' is a cylinder; the batched lidar supports plane, sphere"):
+    with pytest.raises(ValueError, match="'post' is a cylinder; the lidar's caster supports plane, sphere"):
         raycast.make_scene(model, sensors.LIDAR_GEOMGROUP)
 
 

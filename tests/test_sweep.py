@@ -50,7 +50,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
         (["env.reward_mode=sparse"], "set env.reward_mode with REWARDS"),
         (["num_envs=8|0"], "num_envs must be >= 1, got 0"),
         (["env.max_steps=many"], "max_steps must be an integer, got 'many'"),
-        (["--fast"], "unknown flag --fast; valid flags: --quick, --report, --help"),
+        (["--fast"], "unknown flag --fast; valid flags: --quick, --report, --ray"),
     ],
 )
 def test_bad_options_stop_before_compiling_with_one_line(argv, message, capsys):
@@ -197,3 +197,12 @@ def test_method_arms_and_reference_rows_are_cells_of_their_own():
                           (["METHODS=dwa:tau=1"], "the reference policies take no fields")]:
         with pytest.raises(Exception, match=message):
             sweep.parse_args(argv)
+
+
+def test_bonus_share_columns_average_the_first_and_last_quarter_of_calls():
+    from irm_nav.sweep.report import _bonus_share
+
+    cell = {"curves": {"intrinsic_share": [[0.0, 0.4, 0.2, 0.1, 0.1, 0.0, 0.0, 0.3], [0.5, 0.5, 0.5]]}}
+    assert _bonus_share(cell, 0, first=True) == pytest.approx(0.2) and _bonus_share(cell, 0, first=False) == pytest.approx(0.15)
+    assert _bonus_share(cell, 1, first=True) == pytest.approx(0.5)  # a quarter of 3 calls rounds up to 1
+    assert _bonus_share({"curves": {}}, 0, first=True) is None

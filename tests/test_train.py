@@ -141,9 +141,10 @@ def random_policy_success():
     return summarize(jax.device_get(episodes))["success_rate"]
 
 
-@pytest.mark.parametrize("algo", ["td3", "irm_td3"])
-def test_short_training_beats_a_random_policy(algo, random_policy_success):
-    trainer = make_train(make_config("test", **LEARN, algo=algo))
+def test_short_training_beats_a_random_policy(random_policy_success):
+    # irm_td3: TD3's update with the bonus on top (the bonus-free agents train in
+    # test_every_algorithm_trains; learning the task is shown once, with the whole method)
+    trainer = make_train(make_config("test", **LEARN, algo="irm_td3"))
     state, _ = jax.jit(trainer.train)(jax.random.PRNGKey(0))
     trained = summarize(jax.device_get(make_evaluate(trainer, make_test_set(trainer))(state)))
     assert trained["success_rate"] > random_policy_success + 0.15, (trained, random_policy_success)
@@ -217,13 +218,14 @@ def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, t
 
 def test_a_second_identical_run_compiles_nothing(tmp_path):
     # two processes, as two commands would be, sharing one cache folder
-    command = [sys.executable, "-m", "irm_nav.train", "PRESET=test", "ENV=empty", "STEPS=800", "env.max_steps=30", "eval.episodes=8",
+    # a3c: the quickest of the agents to compile; the cache does not depend on the agent
+    command = [sys.executable, "-m", "irm_nav.train", "PRESET=test", "ENV=empty", "ALGO=a3c", "STEPS=800", "env.max_steps=30", "eval.episodes=8",
                f"CACHE={tmp_path / 'cache'}"]
     summaries = []
     for run in ("first", "second"):
         done = subprocess.run([*command, f"OUT={tmp_path / run}"], capture_output=True, text=True, env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=600)
         assert done.returncode == 0, done.stderr[-2000:]
-        summaries.append(json.loads((tmp_path / run / "empty-irm_td3-s0" / "summary.json").read_text())["compile"])
+        summaries.append(json.loads((tmp_path / run / "empty-a3c-s0" / "summary.json").read_text())["compile"])
     first, second = summaries
     assert first["compiled"] > 10 and first["from_cache"] == 0
     assert second["programs"] == first["programs"] and second["compiled"] == 0  # every program came from the cache

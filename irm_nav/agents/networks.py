@@ -30,7 +30,7 @@ class MLP(nn.Module):
 
 
 class Actor(nn.Module):
-    """obs -> action in [-1, 1]^d (tanh output), as in the lineage's 24-800-600-2 actor."""
+    """obs -> action in [-1, 1]^d (tanh output), as in the public Gazebo TD3 navigation code's 24-800-600-2 actor."""
 
     hidden: Sequence[int]
     action_size: int
@@ -47,7 +47,7 @@ class Critic(nn.Module):
     critic's outputs are the logits of its atoms.
 
     The action enters at the input with the observation, so every layer's weights get a
-    gradient (the lineage's critic multiplied by `.weight.data`, so two of its layers never
+    gradient (the public Gazebo TD3 code's critic multiplied by `.weight.data`, so two of its layers never
     learned)."""
 
     hidden: Sequence[int]

@@ -18,8 +18,8 @@ in polar coordinates and the previous command. At every step:
    gains, over v_max * horizon; the arc's smallest clearance capped at `clearance_cap`,
    over that cap; v / v_max. If none is admissible it takes the one that stays clearest.
 
-The weights were tuned once on training pairs (`tune` below; the command and its result
-are in docs/BASELINES.md), never on the test pairs.
+The weights are tuned on training pairs, never on the test pairs: `tune` below, run by
+`python -m experiments.tune_dwa` (its result is in docs/EVALUATION.md).
 """
 
 from __future__ import annotations
@@ -165,9 +165,10 @@ def tune(env, seed: int, episodes: int) -> list[tuple[dict, float]]:
     from irm_nav.evaluation import run_episodes, summarize
 
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
-    results = []
-    for values in itertools.product(*TUNING_GRID.values()):
-        weights = dict(zip(TUNING_GRID, values))
-        played = jax.jit(lambda: run_episodes(env, make_dwa(env, DWAConfig(**weights)), keys))()
-        results.append((weights, summarize(jax.device_get(played))["success_rate"]))
+    grid = [dict(zip(TUNING_GRID, values)) for values in itertools.product(*TUNING_GRID.values())]
+    stacked = {name: jp.array([weights[name] for weights in grid], jp.float32) for name in TUNING_GRID}
+    # the weights enter the score only, so every weighting plays in one vmapped program
+    played = jax.jit(jax.vmap(lambda w: run_episodes(env, make_dwa(env, DWAConfig(**w)), keys)))(stacked)
+    played = jax.device_get(played)
+    results = [(weights, summarize(jax.tree.map(lambda x, i=i: x[i], played))["success_rate"]) for i, weights in enumerate(grid)]
     return sorted(results, key=lambda r: -r[1])

@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from xml.etree import ElementTree
 from typing import Literal
 
 import jax
@@ -157,7 +158,7 @@ def load_model(config: NavConfig, edit=None) -> mujoco.MjModel:
     in code); errors name the file and MuJoCo's message."""
     path = config.scene_path()
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
+        spec = read_spec(path)
         spec.nuserdata = NUSERDATA
         if edit is not None:
             edit(spec)
@@ -170,6 +171,29 @@ def load_model(config: NavConfig, edit=None) -> mujoco.MjModel:
         raise ConfigError(f"scene file {path} could not be loaded: {error}") from error
     model.opt.timestep = config.control_dt / config.resolved_substeps()
     return model
+
+
+def read_spec(path: Path) -> mujoco.MjSpec:
+    """The scene file's spec. An `<include>` that is not found next to the file is looked up
+    among the package's assets by its name (`arena.xml`, `p3dx.xml`), so that a scene written
+    anywhere can include them as `<include file="arena.xml"/>` (docs/ENVIRONMENT.md)."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as error:
+        raise ConfigError(f"scene file {path} could not be loaded: XML parse error: {error}") from error
+    includes = list(root.iter("include"))
+    if all((path.parent / inc.get("file", "")).is_file() for inc in includes):
+        return mujoco.MjSpec.from_file(str(path))
+    for inc in includes:
+        name = inc.get("file", "")
+        for candidate in (path.parent / name, ASSETS / Path(name).name):
+            if candidate.is_file():
+                inc.set("file", str(candidate.resolve()))
+                break
+        else:
+            choices = ", ".join(sorted(p.name for p in ASSETS.glob("*.xml")))
+            raise ConfigError(f"scene file {path}: include {name!r} is neither next to it nor one of the package's assets ({choices})")
+    return mujoco.MjSpec.from_string(ElementTree.tostring(root, encoding="unicode"))
 
 
 class NavEnv(Env):
@@ -285,7 +309,7 @@ class NavEnv(Env):
 
         terms = {"goal": _as_float(goal) * cfg.goal_reward, "collision": _as_float(collision) * cfg.collision_reward}
         if cfg.reward_mode == "dense":
-            moving = ~terminal  # on a goal or collision step only that reward counts, as in the lineage
+            moving = ~terminal  # on a goal or collision step only that reward counts, as in the public Gazebo TD3 code
             terms["velocity"] = jp.where(moving, cfg.v_coef * v, 0.0)
             terms["turning"] = jp.where(moving, -cfg.w_coef * jp.abs(w), 0.0)
             terms["obstacle"] = jp.where(moving, -cfg.obstacle_coef * jp.maximum(cfg.obstacle_dist - min_range, 0.0), 0.0)

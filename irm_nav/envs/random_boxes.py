@@ -1,4 +1,4 @@
-"""`random_boxes`: a few interior walls plus boxes re-placed every episode (the lineage's world)."""
+"""`random_boxes`: a few interior walls plus boxes re-placed every episode (the world of the public Gazebo TD3 navigation code)."""
 
 import jax
 from jax import numpy as jp

@@ -57,5 +57,7 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
         print(f"--report: {len(left)} cells not trained yet: {', '.join(left)}")
     elif left:
         print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
-    store.write_outputs(sweep, programs, time.perf_counter() - t_start)
+    from irm_nav.sweep import report  # matplotlib and rliable: only when writing
+
+    report.write_outputs(sweep, programs, time.perf_counter() - t_start)
     return {"trained": trained, "skipped": skipped, "left": left}

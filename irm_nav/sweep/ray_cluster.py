@@ -73,7 +73,9 @@ def run(sweep: SweepConfig, address: str | None = None) -> dict:
         trained += [c.id for c in cells]
     if left:
         print(f"{len(left)} cells left; rerun the same command to train them")
-    store.write_outputs(sweep, programs, time.perf_counter() - t_start)
+    from irm_nav.sweep import report  # matplotlib and rliable: only when writing
+
+    report.write_outputs(sweep, programs, time.perf_counter() - t_start)
     return {"trained": trained, "skipped": skipped, "left": left}
 
 

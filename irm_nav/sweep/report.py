@@ -36,6 +36,7 @@ Files (in results/<NAME>/):
 from __future__ import annotations
 
 import csv
+import json
 import dataclasses
 import io
 import textwrap
@@ -58,6 +59,8 @@ from irm_nav.drawing import draw_scene  # noqa: E402
 from irm_nav.envs import COLLISION, GOAL  # noqa: E402
 from irm_nav.evaluation import episode_starts  # noqa: E402
 from irm_nav.stats import mean_or_nan, t_interval, wilson_interval  # noqa: E402
+from irm_nav.sweep import store  # noqa: E402
+from irm_nav.sweep.plan import Cell, SweepConfig  # noqa: E402
 from irm_nav.sweep.store import other_scenes  # noqa: E402
 from irm_nav.training.config import config_from_json  # noqa: E402
 from irm_nav.training.trainer import make_env  # noqa: E402
@@ -75,6 +78,8 @@ TABLE = (
     ("detour_timeouts", "detour timeouts", 1.0, ".1f", "episodes"),
     ("updates", "updates (k)", 1e-3, ".1f", np.inf),
     ("actor_updates", "actor updates (k)", 1e-3, ".1f", np.inf),
+    ("bonus_share_early", "bonus share, 1st quarter (%)", 100.0, ".1f", 1.0),
+    ("bonus_share_late", "bonus share, last quarter (%)", 100.0, ".1f", 1.0),
 )
 PAIRED = ("success_rate", "detour_timeouts", "timeouts")
 # what the reference rows are (irm_nav.baselines), in their labels
@@ -165,6 +170,8 @@ def seed_figures(cell: dict) -> list[dict]:
             "detour_timeouts": detour.get("timeouts"),
             "updates": _at(cell.get("updates_per_seed"), i),
             "actor_updates": _at(cell.get("actor_updates_per_seed"), i),
+            "bonus_share_early": _bonus_share(cell, i, first=True),
+            "bonus_share_late": _bonus_share(cell, i, first=False),
         })
         intervals = {key: summary.get(f"{key}_ci") for key in ("success_rate", "collision_rate", "ass", "cs", "spl")}
         intervals["timeouts"] = _scaled(summary.get("timeout_rate_ci"), episodes)
@@ -181,6 +188,17 @@ def _scaled(interval, n):
 
 def _at(values, i):
     return None if values is None else values[i]
+
+
+def _bonus_share(cell: dict, i: int, first: bool):
+    """Seed i's `train/intrinsic_share` averaged over the first (or last) quarter of its
+    logging calls: what part of the reward the critic learned from was the bonus."""
+    shares = (cell.get("curves") or {}).get("intrinsic_share")
+    if not shares:
+        return None
+    calls = np.asarray(shares[i], float)
+    quarter = max(1, -(-len(calls) // 4))
+    return mean_or_nan(calls[:quarter] if first else calls[-quarter:])
 
 
 def aggregate(groups: dict[str, list[dict]], reps: int, reference: str = "td3") -> list[dict]:
@@ -552,3 +570,11 @@ def _save(fig, path: Path) -> Path:
     plt.close(fig)
     tmp.replace(path)
     return path
+
+
+def write_outputs(sweep: SweepConfig, programs: list[list[Cell]], wall_s: float) -> None:
+    """The report files of all the cells saved so far."""
+    cells = [json.loads(store.cell_path(sweep, cell).read_text()) for program in programs for cell in program if store.cell_path(sweep, cell).is_file()]
+    if cells:
+        written = write(Path(sweep.out) / sweep.name, sweep, cells, wall_s=wall_s)
+        print(f"wrote {', '.join(p.name for p in written)} in {Path(sweep.out) / sweep.name}")

@@ -81,13 +81,3 @@ def save(sweep: SweepConfig, cells: list[Cell], cell_records: list[dict]) -> Non
         for seed, problem in zip(record["seeds"], record["diverged"]):
             if problem:
                 print(f"warning: {record['id']} seed {seed} diverged: {problem}")
-
-
-def write_outputs(sweep: SweepConfig, programs: list[list[Cell]], wall_s: float) -> None:
-    """The report files of all the cells saved so far."""
-    from irm_nav.sweep import report  # matplotlib and rliable: only when writing
-
-    cells = [json.loads(cell_path(sweep, cell).read_text()) for program in programs for cell in program if cell_path(sweep, cell).is_file()]
-    if cells:
-        written = report.write(Path(sweep.out) / sweep.name, sweep, cells, wall_s=wall_s)
-        print(f"wrote {', '.join(p.name for p in written)} in {Path(sweep.out) / sweep.name}")

@@ -196,7 +196,7 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
     trainer = device_trainer(config)
     t0 = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-    chunk = jax.jit(trainer.interval).lower(state).compile()
+    interval = jax.jit(trainer.interval).lower(state).compile()
     compile_s = time.perf_counter() - t0
     print(f" compiled in {compile_s:.1f} s,", end="", flush=True)
 
@@ -204,7 +204,7 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
         times = []
         for _ in range(calls):
             t0 = time.perf_counter()
-            state, metrics = jax.block_until_ready(chunk(state))
+            state, metrics = jax.block_until_ready(interval(state))
             times.append(time.perf_counter() - t0)
         return state, metrics, times
 
@@ -221,7 +221,7 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
         # a3c updates from its first call: it has no collect-only phase
         "collect_only_env_steps_per_s": per_call / collect_s if algo != "a3c" else None,
         "collect_share": collect_s / full_s if algo != "a3c" else None,
-        "compile_s": round(compile_s, 2), "memory_mb": program_memory_mb(chunk), **util,
+        "compile_s": round(compile_s, 2), "memory_mb": program_memory_mb(interval), **util,
     }
 
 
