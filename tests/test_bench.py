@@ -36,3 +36,27 @@ def test_bad_options_name_the_problem(argv, message, capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+def test_time_to_result_smoke_run_rows_agree_with_their_medians(tmp_path):
+    # two tiny a3c seeds on the empty arena; whether a seed reaches the target is whatever its
+    # validation evaluations say, and every figure must agree with its row
+    import statistics
+
+    from irm_nav.tools import time_to_result
+
+    result = time_to_result.main(["PRESET=test", "ENV=empty", "ALGO=a3c", "STEPS=1600", "SEEDS=2", "TARGET=0.05", "TEST_EPISODES=8",
+                                  "eval.episodes=8", "env.max_steps=30", f"OUT={tmp_path}"])
+    saved = json.loads((tmp_path / "time_to_result.json").read_text())
+    assert [r["seed"] for r in saved["seeds"]] == [0, 1] and saved["validation_seed"] not in (saved["test_seed"], 0, 1)
+    for row in saved["seeds"]:
+        assert row["reached"] == (row["validation_success"] >= 0.05)
+        assert row["test"]["episodes"] == 8 and 0 <= row["test"]["success_rate"] <= 1
+        if row["reached"]:
+            assert row["time_to_target_without_startup_s"] == pytest.approx(row["time_to_target_s"] - row["startup_s"])
+        else:
+            assert row["time_to_target_s"] is None and row["env_steps"] > 0
+    times = [r["time_to_target_s"] if r["reached"] else float("inf") for r in saved["seeds"]]
+    median = statistics.median(times)
+    assert result["median"]["time_to_target_s"] == median and result["median"]["reached"] == sum(r["reached"] for r in saved["seeds"])
+    assert "| seed | reached |" in (tmp_path / "time_to_result.md").read_text()

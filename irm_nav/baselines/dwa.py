@@ -18,8 +18,8 @@ in polar coordinates and the previous command. At every step:
    gains, over v_max * horizon; the arc's smallest clearance capped at `clearance_cap`,
    over that cap; v / v_max. If none is admissible it takes the one that stays clearest.
 
-The weights are tuned on training pairs, never on the test pairs: `tune` below, run by
-`python -m experiments.tune_dwa` (its result is in docs/EVALUATION.md).
+The default weights are hand-set; `tune` below (`python -m experiments.tune_dwa`) scores a
+grid of them on training pairs, never on the test pairs (docs/EVALUATION.md).
 """
 
 from __future__ import annotations

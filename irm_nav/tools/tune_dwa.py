@@ -5,7 +5,7 @@ the test pairs), and prints the grid.
 
 Every weighting of irm_nav.baselines.dwa.TUNING_GRID drives EPISODES start/goal pairs drawn
 from SEED (training draws; the test pairs come from eval_seed 2,000,003); rows best first.
-The defaults of DWAConfig are the best row of this command on static_maze (docs/EVALUATION.md).
+DWAConfig's defaults are hand-set, not this command's best row (docs/EVALUATION.md says so).
 """
 
 from __future__ import annotations
