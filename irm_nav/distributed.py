@@ -27,8 +27,8 @@ hyperparameters of one program) with their leading axis split over the devices; 
 share nothing, so XLA partitions the program without any communication, and each run's
 result is the one of the unsplit vmapped run.
 
-Which gives more env-steps/s is unmeasured (no machine with several GPUs was available;
-issue 7 measures it). The reasoning: runs across devices never communicate and each
+Which gives more env-steps/s is not measured on GPUs (docs/SWEEP.md, Scaling out). The
+reasoning: runs across devices never communicate and each
 device runs the one-GPU program on R / n runs, so it should scale with the devices as long
 as R >= n; data parallelism adds an all-reduce of every gradient (a few MB for the 800-600
 networks, twice per iteration) and runs each device's update at 1/n of the batch, which

@@ -83,10 +83,10 @@ def rays(spec: LidarSpec, data: mjx.Data, site_id: int) -> tuple[jp.ndarray, jp.
     """World position (3,) of the lidar site and its beam directions (B, 3)."""
     rotation = data.site_xmat[site_id].reshape(3, 3)
     # world_i = sum_j R[i, j] d_j, written out (the layout's zero columns left out): as a
-    # matrix product it became a GEMM on the GPU whose output went through memory, outside
-    # the fused cast, and the lidar alone ran 1.7x slower (H200, 16,384 envs). Not
+    # matrix product it becomes a GEMM on the GPU whose output goes through memory, outside
+    # the fused cast (docs/PERFORMANCE.md has the measurement). Not
     # raycast._into_frame: that also drops a constant rotation's zeros, and a numpy pose
-    # (experiments.show_scene) could then leave a component as a scalar 0
+    # (the show_scene tool) could then leave a component as a scalar 0
     columns = [(j, jp.asarray(spec.directions[:, j])) for j in range(3) if spec.directions[:, j].any()]
     world = [functools.reduce(operator.add, (rotation[i, j] * d for j, d in columns)) for i in range(3)]
     return data.site_xpos[site_id], jp.stack(world, axis=-1)
