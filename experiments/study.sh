@@ -14,6 +14,7 @@
 #                 (DDPG's actor updates) and 2, ddpg; gpu: 5 seeds and ddpg at 2 as well, cpu: 3 seeds
 #             reference: the reference policies on every scene (and procedural_maze's held-out mazes)
 #     WEIGHT  the intrinsic weight chosen from e1 (e2 and table)
+#   STEPS=n sets the env steps per seed of e1, e2, e3 and table instead of the scale's
 set -eu
 budget=${BUDGET_S:-0}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report)  # REPORT=1: rewrite the outputs from the saved cells
@@ -29,6 +30,7 @@ case $scale in
        e3_arms="ddpg,ddpg:learner.policy_delay=2,td3,td3:learner.policy_delay=1" ;;
   *) echo "SCALE must be cpu or gpu" >&2; exit 2 ;;
 esac
+if [ -n "${STEPS:-}" ]; then steps=$STEPS; e1_steps=$STEPS; probe_steps=$STEPS; fi
 bonus=""
 [ -n "$weight" ] && bonus=",icm_td3:intrinsic.weight=$weight,irm_td3:intrinsic.weight=$weight"
 case $part in

@@ -21,6 +21,7 @@ from irm_nav.training.make import make_train
 from irm_nav.training.metrics import TrainingDiverged, find_nan, summarize_call
 from irm_nav.training.trainer import env_steps_per_call, make_evaluate, make_test_set
 from tests.conftest import TINY, tiny_run_config
+from tests.point_env import PointGoal
 
 
 @pytest.mark.parametrize(
@@ -74,8 +75,9 @@ def final_params(state):
 
 def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
     # one compiled program runs three agents: seeds 0 and 1 at the default actor_lr, and
-    # seed 0 again at ten times that rate
-    trainer = make_train(make_config("test", **TINY, iterations_per_call=10))
+    # seed 0 again at ten times that rate. On the point env: what vmap must preserve is the
+    # learner's arithmetic; the vmapped MJX env is tested in test_api.py
+    trainer = make_train(make_config("test", **TINY, iterations_per_call=10), PointGoal())
     base = trainer.config.hyper()
     hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), base)
     hypers = hypers._replace(learner=hypers.learner._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2])))

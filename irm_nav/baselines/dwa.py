@@ -18,8 +18,9 @@ in polar coordinates and the previous command. At every step:
    gains, over v_max * horizon; the arc's smallest clearance capped at `clearance_cap`,
    over that cap; v / v_max. If none is admissible it takes the one that stays clearest.
 
-The default weights are hand-set; `tune` below (`python -m experiments.tune_dwa`) scores a
-grid of them on training pairs, never on the test pairs (docs/EVALUATION.md).
+The default weights are the best row of `tune` below (`python -m experiments.tune_dwa`: every
+weighting of TUNING_GRID on 200 training pairs of static_maze, never on the test pairs;
+docs/EVALUATION.md has the grid's results).
 """
 
 from __future__ import annotations
@@ -36,10 +37,10 @@ LIDAR_OFFSET = 0.12  # m ahead of the axle midpoint (assets/p3dx.xml, site "lida
 
 
 class DWAConfig(NamedTuple):
-    heading_weight: float = 1.0
-    progress_weight: float = 1.0
-    clearance_weight: float = 0.2
-    speed_weight: float = 0.2
+    heading_weight: float = 0.3
+    progress_weight: float = 3.0
+    clearance_weight: float = 0.1
+    speed_weight: float = 0.3
     horizon: float = 1.0  # s, length of the arcs rolled forward
     arc_steps: int = 10  # poses checked along each arc
     v_samples: int = 5
