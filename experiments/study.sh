@@ -10,8 +10,8 @@
 #             table: Table 1 with the fair arms (td3 at policy_delay 1, ddpg at 2, a3c with one gradient step
 #                    per environment's rollout) and the reference rows; E3 is its td3 / ddpg rows.
 #                    cpu: dense reward; gpu: dense and sparse. Without WEIGHT, the cells without a bonus only.
-#             e3: the update-count control alone, dense reward, at E1's budget: td3 at policy_delay 1
-#                 (DDPG's actor updates) and 2, ddpg; gpu: 5 seeds and ddpg at 2 as well, cpu: 3 seeds
+#             e3: the update-count control alone, dense reward, at E1's budget, 5 seeds: td3 at
+#                 policy_delay 1 (DDPG's actor updates) and 2, ddpg; gpu: ddpg at 2 as well
 #             reference: the reference policies on every scene (and procedural_maze's held-out mazes)
 #     WEIGHT  the intrinsic weight chosen from e1 (e2 and table)
 #   STEPS=n sets the env steps per seed of e1, e2, e3 and table instead of the scale's
@@ -23,10 +23,10 @@ out=${OUT:-results/study_$scale}
 py=${PYTHON:-python3}
 case $scale in
   cpu) size=(PRESET=cpu BUDGET_S=$budget EPISODES=1000 learner.expl_noise_decay_steps=200000)
-       steps=250000; e1_steps=150000; probe_steps=100000; rewards=dense; a3c="a3c:a3c.minibatches=16"; e3_seeds=3
+       steps=250000; e1_steps=150000; probe_steps=100000; rewards=dense; a3c="a3c:a3c.minibatches=16"
        e3_arms="ddpg,td3,td3:learner.policy_delay=1" ;;
   gpu) size=(PRESET=gpu BUDGET_S=${BUDGET_S:-480}); steps=12000000; e1_steps=12000000; probe_steps=6000000; rewards=dense,sparse
-       a3c="a3c:a3c.minibatches=10"; e3_seeds=5
+       a3c="a3c:a3c.minibatches=10"
        e3_arms="ddpg,ddpg:learner.policy_delay=2,td3,td3:learner.policy_delay=1" ;;
   *) echo "SCALE must be cpu or gpu" >&2; exit 2 ;;
 esac
@@ -40,7 +40,7 @@ case $part in
         METHODS="td3${bonus:?e2 needs WEIGHT},planner,dwa,random" PAIR_WITH=td3 ;;
   table) "$py" -m experiments.sweep "${extra[@]}" NAME=table1 OUT="$out" "${size[@]}" STEPS=$steps REWARDS=$rewards SEEDS=5 \
         METHODS="ddpg,ddpg:learner.policy_delay=2,$a3c,td3,td3:learner.policy_delay=1$bonus,planner,dwa,random" PAIR_WITH=td3 ;;
-  e3) "$py" -m experiments.sweep "${extra[@]}" NAME=e3 OUT="$out" "${size[@]}" STEPS=$e1_steps REWARDS=dense SEEDS=$e3_seeds \
+  e3) "$py" -m experiments.sweep "${extra[@]}" NAME=e3 OUT="$out" "${size[@]}" STEPS=$e1_steps REWARDS=dense SEEDS=5 \
         METHODS="$e3_arms" PAIR_WITH=td3 ;;
   reference) "$py" -m experiments.sweep "${extra[@]}" NAME=reference OUT="$out" "${size[@]}" METHODS=planner,dwa,random REWARDS=dense SEEDS=5 \
         SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze EVAL_SCENES=procedural_maze:test ;;
