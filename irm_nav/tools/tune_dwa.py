@@ -5,7 +5,8 @@ the test pairs), and prints the grid.
 
 Every weighting of irm_nav.baselines.dwa.TUNING_GRID drives EPISODES start/goal pairs drawn
 from SEED (training draws; the test pairs come from eval_seed 2,000,003); rows best first.
-DWAConfig's defaults are this command's best row with the defaults above (docs/EVALUATION.md).
+DWAConfig's defaults are this command's best row at its own defaults (static_maze, seed 1, 200
+pairs; docs/EVALUATION.md).
 """
 
 from __future__ import annotations
