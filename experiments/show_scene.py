@@ -1,8 +1,52 @@
-"""`python -m experiments.show_scene`: see irm_nav/tools/show_scene.py, or `--help`."""
+"""`python -m experiments.show_scene`: a top-down picture of a scene (irm_nav.envs.drawing): walls,
+re-placed boxes, the robot's footprint, the goal, lidar beams and hits, and where moving
+obstacles go. Env fields may be set by name (`layouts=test` shows a held-out procedural maze).
+"""
+
+from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from irm_nav.tools.show_scene import main
+import jax
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from irm_nav import cli, envs  # noqa: E402
+from irm_nav.typed_config import coerce  # noqa: E402
+from irm_nav.envs.drawing import draw_scene  # noqa: E402
+
+COMMAND = cli.Command(
+    usage="python -m experiments.show_scene ENV=static_maze [SEED=0] [OUT=docs/images/<env>.png] [field=value ...]",
+    doc=__doc__,
+    options={"ENV": cli.Option("the scene (default static_maze)"), "SEED": cli.Option("the reset's seed (default 0)"),
+             "OUT": cli.Option("the picture written (default docs/images/<env>.png)")},
+    fields=envs.NavConfig(),
+    fields_note="env fields (and a scene's own, such as procedural_maze's layouts):",
+)
+
+
+def main(argv: list[str]) -> Path | None:
+    def show(parsed: cli.Parsed) -> Path:
+        name = parsed.options.get("ENV", "static_maze")
+        seed = coerce("SEED", parsed.options.get("SEED", "0"), int)
+        out = Path(parsed.options.get("OUT", f"docs/images/{name}.png"))
+        env = envs.make(name, **parsed.fields)
+        state = jax.jit(env.reset)(jax.random.PRNGKey(seed))
+        ranges = jax.jit(env.lidar_ranges)(state.pipeline_state, jax.random.PRNGKey(0))
+        fig, ax = plt.subplots(figsize=(6, 6))
+        draw_scene(ax, env, state.pipeline_state, ranges, trail_s=30.0)
+        layout = f", {env.config.layouts} layout {int(env.layout(state.pipeline_state))}" if env.num_layouts > 1 else ""
+        ax.set_title(f"{name}{layout}: {env.config.lidar_beams} beams, goal {float(state.info['distance_to_goal']):.1f} m away")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=110, bbox_inches="tight")
+        print(f"wrote {out}")
+        return out
+
+    return cli.run(COMMAND, argv, show)
+
 
 if __name__ == "__main__":
     main(sys.argv[1:])

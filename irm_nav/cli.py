@@ -17,7 +17,7 @@ from __future__ import annotations
 import sys
 from typing import Callable, NamedTuple
 
-from irm_nav.config import ConfigError, describe
+from irm_nav.typed_config import ConfigError, describe
 
 EXIT_BAD_INPUT = 2
 

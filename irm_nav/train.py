@@ -11,7 +11,9 @@ import sys
 
 import jax
 
-from irm_nav import cli, compile_cache, multihost
+from irm_nav import cli
+from irm_nav.training import compile_cache
+from irm_nav.training import multihost
 from irm_nav.training.config import TrainConfig, make_config
 from irm_nav.training.loop import run
 from irm_nav.training.metrics import TrainingDiverged

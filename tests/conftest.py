@@ -17,7 +17,7 @@ from jax import numpy as jp
 from mujoco import mjx
 
 from irm_nav import envs
-from irm_nav.tools import sweep
+from experiments import sweep
 from irm_nav.training.config import TrainConfig, make_config, run_name
 from irm_nav.training.loop import run
 

@@ -11,8 +11,8 @@ import pytest
 from jax import numpy as jp
 from jax.sharding import PartitionSpec as P
 
-from irm_nav import distributed
-from irm_nav.checkpoint import Checkpointer
+from irm_nav.training import distributed
+from irm_nav.training.checkpoint import Checkpointer
 from irm_nav.training.config import TrainConfig, make_config
 from irm_nav.training.make import make_train
 from irm_nav.training.trainer import env_steps_per_call

@@ -9,7 +9,7 @@ from irm_nav.agents import losses
 from irm_nav.agents.common import IntrinsicHyper, RunningMeanStd
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
 from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
-from irm_nav.replay import Transition
+from irm_nav.agents.replay import Transition
 
 OBS, ACT = 6, 2
 HYPER = TD3Hyper(*(jp.float32(x) for x in (1e-3, 1e-3, 0.05, 0.2, 0.5, 0.0, 0.99)))
@@ -200,7 +200,7 @@ def test_n_step_returns_hand_computed():
 
 
 def test_n_step_transition_hand_computed():
-    from irm_nav.replay import n_step
+    from irm_nav.agents.replay import n_step
 
     n, envs = 3, 3
     obs = jp.arange(n * envs, dtype=jp.float32).reshape(n, envs, 1)

@@ -11,7 +11,7 @@ from brax.envs.wrappers import training as brax_training
 from jax import numpy as jp
 
 from irm_nav import envs
-from irm_nav.config import ConfigError
+from irm_nav.typed_config import ConfigError
 from irm_nav.envs.wrappers import AutoReset
 
 

@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import baselines, envs, robot
-from irm_nav.baselines import dwa
+from irm_nav import envs
+from irm_nav.evaluation import baselines
+from irm_nav.envs import robot
+from irm_nav.evaluation.baselines import dwa
 from irm_nav.envs import GOAL, TIMEOUT
-from irm_nav.evaluation import StatePolicy, make_test_set, run_episodes, summarize
+from irm_nav.evaluation.protocol import StatePolicy, make_test_set, run_episodes, summarize
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from irm_nav.tools import bench
+from experiments import bench
 
 
 def test_tiny_bench_writes_rows_and_adds_to_them(tmp_path):
@@ -43,7 +43,7 @@ def test_time_to_result_smoke_run_rows_agree_with_their_medians(tmp_path):
     # validation evaluations say, and every figure must agree with its row
     import statistics
 
-    from irm_nav.tools import time_to_result
+    from experiments import time_to_result
 
     result = time_to_result.main(["PRESET=test", "ENV=empty", "ALGO=a3c", "STEPS=1600", "SEEDS=2", "TARGET=0.05", "TEST_EPISODES=8",
                                   "eval.episodes=8", "env.max_steps=30", f"OUT={tmp_path}"])

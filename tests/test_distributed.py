@@ -11,15 +11,16 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import multihost, train
+from irm_nav import train
+from irm_nav.training import multihost
 from irm_nav.agents.common import IntrinsicHyper
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
 from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
 from irm_nav.sweep.plan import plan
-from irm_nav.tools import sweep
+from experiments import sweep
 from irm_nav.training.config import make_config
-from irm_nav.config import ConfigError
-from irm_nav.replay import Transition
+from irm_nav.typed_config import ConfigError
+from irm_nav.agents.replay import Transition
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARDS, BATCH, OBS, ACT = 4, 64, 6, 2

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import envs, robot, sensors
+from irm_nav import envs
+from irm_nav.envs import robot
+from irm_nav.envs import sensors
 from irm_nav.envs.dynamic_obstacles import LOOP, PARKED, STRAIGHT
 from irm_nav.envs.nav_env import PARKED_XY
 from tests.conftest import to_mujoco

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import robot
+from irm_nav.envs import robot
 
 MODES = ("planar", "wheeled")
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import envs, robot
+from irm_nav import envs
+from irm_nav.envs import robot
 from tests.conftest import place
 
 STOP = jp.array([-1.0, 0.0])  # v = 0, w = 0

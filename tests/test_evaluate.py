@@ -6,9 +6,9 @@ import shutil
 import jax
 import pytest
 
-from irm_nav.tools import evaluate
+from experiments import evaluate
 from irm_nav import records
-from irm_nav.evaluation import METRICS
+from irm_nav.evaluation.protocol import METRICS
 
 
 def test_evaluate_writes_every_figure(tiny_run, tmp_path, capsys):

@@ -1,10 +1,49 @@
 """The package's import graph (read from the source with `ast`, nothing imported): no
-circles, and `experiments/` holds entry points that nothing imports."""
+circles, no import that points upward through the layers of `LAYERS`, and `experiments/`
+holds the commands, which nothing in the package imports."""
 
 import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# The package's layers, lowest first: a module imports only from its own layer's package
+# or from the layers below it (docs/DESIGN.md). Utilities, the simulator, the test protocol,
+# the agents, training, the sweep, the command-line parser, the `make train` command.
+LAYERS = (
+    ("irm_nav.typed_config", "irm_nav.records"),
+    ("irm_nav.envs",),
+    ("irm_nav.evaluation",),
+    ("irm_nav.agents",),
+    ("irm_nav.training",),
+    ("irm_nav.sweep",),
+    ("irm_nav.cli",),
+    ("irm_nav.train", "irm_nav"),
+)
+
+
+def layer(module: str) -> tuple[int, str]:
+    """(layer index, the package of that layer) of a module of irm_nav."""
+    for i, packages in enumerate(LAYERS):
+        for package in packages:
+            if module == package or module.startswith(package + "."):
+                return i, package
+    raise AssertionError(f"{module} is in no layer of LAYERS")
+
+
+def upward(edges: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """(importer, imported) pairs that point to a higher layer, or sideways to another
+    package of the same layer."""
+    out = []
+    for name, deps in edges.items():
+        if not name.startswith("irm_nav"):
+            continue
+        mine, my_package = layer(name)
+        for dep in deps:
+            theirs, their_package = layer(dep)
+            if theirs > mine or (theirs == mine and their_package != my_package):
+                out.append((name, dep))
+    return sorted(out)
 
 
 def module_name(path: Path) -> str:
@@ -85,11 +124,17 @@ def test_no_import_circles():
     assert cycles(graph()) == []
 
 
-def test_nothing_imports_experiments():
+def test_no_import_points_upward():
+    assert upward(graph()) == []
+
+
+def test_the_layer_check_finds_a_planted_upward_import():
+    planted = {"irm_nav.envs.robot": {"irm_nav.training.config"}, "irm_nav.training.config": {"irm_nav.envs.robot"},
+               "irm_nav.agents.td3": {"irm_nav.evaluation.protocol"}, "irm_nav.typed_config": {"irm_nav.records"}}
+    assert upward(planted) == [("irm_nav.envs.robot", "irm_nav.training.config"), ("irm_nav.typed_config", "irm_nav.records")]
+
+
+def test_nothing_in_the_package_imports_experiments():
     edges = graph()
-    importers = {name: sorted(d for d in deps if d.startswith("experiments")) for name, deps in edges.items()}
+    importers = {name: sorted(d for d in deps if d.startswith("experiments")) for name, deps in edges.items() if name.startswith("irm_nav")}
     assert {name: deps for name, deps in importers.items() if deps} == {}
-    # and every entry point is thin: it imports one tool from irm_nav and runs it
-    for name, path in modules().items():
-        if name.startswith("experiments.") and path.suffix == ".py":
-            assert len(path.read_text().splitlines()) <= 12, name

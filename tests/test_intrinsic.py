@@ -11,10 +11,10 @@ from irm_nav.agents.common import IntrinsicHyper
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
 from irm_nav.agents.off_policy import OffPolicyAgent
 from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
-from irm_nav.config import ConfigError
+from irm_nav.typed_config import ConfigError
 from irm_nav.training.config import make_config
 from irm_nav.training.metrics import summarize_call
-from irm_nav.replay import Transition
+from irm_nav.agents.replay import Transition
 from tests.point_env import PointGoal
 
 OBS, ACT, ENVS = 6, 2, 8

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import envs, sensors
+from irm_nav import envs
+from irm_nav.envs import sensors
 from tests.conftest import to_mujoco
 
 GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
-from irm_nav.evaluation import format_table, spl_terms, summarize
-from irm_nav.geodesic import FreeSpaceGrid
-from irm_nav.stats import t_interval, wilson_interval
+from irm_nav.evaluation.protocol import format_table, spl_terms, summarize
+from irm_nav.evaluation.geodesic import FreeSpaceGrid
+from irm_nav.evaluation.stats import t_interval, wilson_interval
 
 
 def episodes(outcome, steps, path=None):

@@ -11,9 +11,11 @@ from jax import numpy as jp
 from mujoco import mjx
 from scipy import ndimage
 
-from irm_nav import envs, maze, robot
+from irm_nav import envs
+from irm_nav.envs import maze
+from irm_nav.envs import robot
 from irm_nav.envs.nav_env import PARKED_XY
-from irm_nav.geodesic import FreeSpaceGrid
+from irm_nav.evaluation.geodesic import FreeSpaceGrid
 
 LO, SIZE = np.array([-5.0, -5.0]), 10.0
 

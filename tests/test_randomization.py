@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import envs, robot, sensors
-from irm_nav.config import ConfigError
+from irm_nav import envs
+from irm_nav.envs import robot
+from irm_nav.envs import sensors
+from irm_nav.typed_config import ConfigError
 
 
 def test_dropout_reads_max_range_at_the_configured_rate(get_env):

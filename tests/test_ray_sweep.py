@@ -9,7 +9,7 @@ import pytest
 import ray
 
 from irm_nav.sweep import ray_cluster as ray_sweep
-from irm_nav.tools import sweep
+from experiments import sweep
 from tests.conftest import SMALL_SWEEP, SMALL_SWEEP_CELLS as IDS
 from tests.test_sweep import FILES
 

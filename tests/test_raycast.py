@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from irm_nav import envs, raycast, sensors
+from irm_nav import envs
+from irm_nav.envs import raycast
+from irm_nav.envs import sensors
 from tests.conftest import to_mujoco
 
 GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)

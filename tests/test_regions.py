@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from irm_nav import envs
-from irm_nav.config import ConfigError
+from irm_nav.typed_config import ConfigError
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
 from irm_nav.envs.trap_probe import GOAL_REGION, START_REGION
-from irm_nav.evaluation import make_test_set, summarize
-from irm_nav.geodesic import FreeSpaceGrid
+from irm_nav.evaluation.protocol import make_test_set, summarize
+from irm_nav.evaluation.geodesic import FreeSpaceGrid
 
 
 def pairs(env, n, seed=0):

@@ -6,7 +6,7 @@ import mujoco
 import pytest
 from PIL import Image
 
-from irm_nav.tools import render
+from experiments import render
 
 
 def no_context(*args, **kwargs):

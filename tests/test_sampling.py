@@ -5,7 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from irm_nav import envs, geometry, robot
+from irm_nav import envs
+from irm_nav.envs import geometry
+from irm_nav.envs import robot
 
 N = 10_000
 

@@ -9,7 +9,7 @@ import pytest
 
 from irm_nav import records
 from irm_nav.sweep import local, plan, report, store
-from irm_nav.tools import sweep
+from experiments import sweep
 from tests.conftest import SMALL_SWEEP_CELLS
 
 FILES = ("table1.md", "table1.csv", "fig5_steps_hist.png", "fig6_timeouts.png", "learning_curves.png", "trajectories.png", "summary.json")

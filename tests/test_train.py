@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav import baselines, train
-from irm_nav.checkpoint import Checkpointer
-from irm_nav.config import ConfigError
-from irm_nav.evaluation import run_episodes, summarize
+from irm_nav import train
+from irm_nav.evaluation import baselines
+from irm_nav.training.checkpoint import Checkpointer
+from irm_nav.typed_config import ConfigError
+from irm_nav.evaluation.protocol import run_episodes, summarize
 from irm_nav.training.config import make_config, run_name
 from irm_nav.training.loop import run
 from irm_nav.training.make import make_train

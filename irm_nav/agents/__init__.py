@@ -7,7 +7,7 @@ vectorised environment step, or `a3c.n_steps` of them, plus its gradient updates
 far), `env_steps_per_iteration`, and
 `per_device(state)`: which leaves of a state each device holds its own of in data-parallel
 training (True; the rest are the same on every device). `axis_name` names the mesh axis of
-that training (`irm_nav.distributed`); None builds the one-device agent.
+that training (`irm_nav.training.distributed`); None builds the one-device agent.
 
 The four off-policy algorithms are one agent (`off_policy.py`, the learner in `td3.py`) with
 different specs: DDPG is one critic, no target smoothing, the actor updated every step

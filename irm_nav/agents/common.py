@@ -9,7 +9,7 @@ import jax
 import optax
 from jax import numpy as jp
 
-from irm_nav import collectives
+from irm_nav.agents import collectives
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
 
 OBS_CLIP = 5.0  # normalised observations are clipped to +-OBS_CLIP (as RND does)

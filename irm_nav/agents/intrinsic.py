@@ -50,7 +50,7 @@ import optax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav import collectives
+from irm_nav.agents import collectives
 from irm_nav.agents import losses
 from irm_nav.agents.common import IntrinsicHyper, RunningMeanStd, adam
 from irm_nav.agents.networks import MLP

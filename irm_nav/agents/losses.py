@@ -10,7 +10,7 @@ from typing import Callable
 import jax
 from jax import numpy as jp
 
-from irm_nav import collectives
+from irm_nav.agents import collectives
 
 Apply = Callable  # a flax `module.apply`
 

@@ -15,7 +15,7 @@ The bonus in the critic's targets (agents with ICM / REM; `agents/intrinsic.py` 
   intrinsic.reward=stored: the bonus as computed at collection; recomputed: from the
   current modules and statistics for each replayed batch (one-step bonuses only).
 
-Data-parallel (built with a mesh axis name by `irm_nav.distributed`): each of
+Data-parallel (built with a mesh axis name by `irm_nav.training.distributed`): each of
 `config.devices` devices steps num_envs / devices environments into its own replay shard
 of buffer_size / devices and samples batch_size / devices from it; the learners average
 their gradients over the devices, so parameters stay equal everywhere and each update
@@ -32,12 +32,12 @@ import jax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav import collectives
+from irm_nav.agents import collectives
 from irm_nav.agents.common import Hyper, episode_metrics, filled, linear_schedule
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec, IntrinsicState
 from irm_nav.agents.td3 import TD3, LearnerSpec, LearnerState, TD3Hyper
 from irm_nav.envs.wrappers import AutoReset
-from irm_nav.replay import Transition, example_transition, make_buffer, n_step
+from irm_nav.agents.replay import Transition, example_transition, make_buffer, n_step
 
 
 class OffPolicySpec(NamedTuple):

@@ -28,11 +28,11 @@ import optax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav import collectives
+from irm_nav.agents import collectives
 from irm_nav.agents import losses
 from irm_nav.agents.common import adam
 from irm_nav.agents.networks import Actor, Critic
-from irm_nav.replay import Transition
+from irm_nav.agents.replay import Transition
 
 
 class LearnerSpec(NamedTuple):

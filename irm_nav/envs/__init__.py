@@ -12,7 +12,7 @@ from typing import Callable
 
 from brax import envs as brax_envs
 
-from irm_nav.config import ConfigError, coerce, replace_checked
+from irm_nav.typed_config import ConfigError, coerce, replace_checked
 from irm_nav.envs import dynamic_obstacles, empty, procedural_maze, random_boxes, static_maze, trap_probe
 from irm_nav.envs.nav_env import COLLISION, GOAL, RUNNING, TIMEOUT, NavConfig, NavEnv
 

@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav.config import ConfigError, require, require_range
+from irm_nav.typed_config import ConfigError, require, require_range
 from irm_nav.envs.nav_env import NUSERDATA, PARKED_XY, NavConfig, NavEnv, mocap_obstacles, yaw_quat
 
 STRAIGHT, LOOP, PARKED = 0, 1, 2

@@ -40,8 +40,10 @@ from brax.envs.base import Env, State
 from jax import numpy as jp
 from mujoco import mjx
 
-from irm_nav import geometry, robot, sensors
-from irm_nav.config import ConfigError, require, require_range
+from irm_nav.envs import geometry
+from irm_nav.envs import robot
+from irm_nav.envs import sensors
+from irm_nav.typed_config import ConfigError, require, require_range
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
 SCENES = ASSETS / "scenes"

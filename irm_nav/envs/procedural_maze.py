@@ -1,7 +1,7 @@
 """`procedural_maze`: grid mazes drawn from a seed, a new layout every episode.
 
 An MJX model has one set of geoms for all environments, so the layouts share a pool of
-(maze_cells - 1)^2 wall boxes, the most a maze needs (`irm_nav.maze`). The boxes are mocap
+(maze_cells - 1)^2 wall boxes, the most a maze needs (`irm_nav.envs.maze`). The boxes are mocap
 bodies added to the scene in code; each layout is a table of their poses, and walls a layout
 does not use wait at `PARKED_XY`, out of the world. The two pools of layouts are drawn with
 numpy when the environment is built, from `layout_seed`: `train_layouts` for training and
@@ -26,8 +26,9 @@ import mujoco
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import geometry, maze
-from irm_nav.config import require
+from irm_nav.envs import geometry
+from irm_nav.envs import maze
+from irm_nav.typed_config import require
 from irm_nav.envs.nav_env import PARKED_XY, NavConfig, NavEnv, yaw_quat
 
 _WALL_HEIGHT = 0.5  # m, as the arena's walls

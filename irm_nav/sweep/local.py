@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-from irm_nav import baselines
+from irm_nav.evaluation import baselines
 from irm_nav.sweep import store
 from irm_nav.sweep.plan import SweepConfig, plan
 from irm_nav.sweep.program import TestSets, compile_program, run_program, run_reference

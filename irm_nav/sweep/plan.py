@@ -6,7 +6,7 @@ learning rates, discount, tau, noises, intrinsic weights), train in ONE compiled
 (`jax.vmap` over runs). Methods, scenes, reward modes and shape-changing fields are
 separate programs. A METHODS entry `method:field=value;field=value` is an arm of a method
 with fields of its own (td3:policy_delay=1); planner, dwa and random are reference rows
-(irm_nav.baselines) with nothing to train.
+(irm_nav.evaluation.baselines) with nothing to train.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from typing import NamedTuple
 
 import jax
 
-from irm_nav import baselines, envs
-from irm_nav.config import require
+from irm_nav import envs
+from irm_nav.evaluation import baselines
+from irm_nav.typed_config import require
 from irm_nav.training.config import Algo, TrainConfig, make_config, traced_fields
 
 METHODS = ("ddpg", "a3c", "td3", "icm_td3", "irm_td3")
@@ -57,7 +58,7 @@ class SweepConfig:
     train_fields: tuple[str, ...] = ()  # "field=value" or "field=v1|v2" (a list: an axis of the grid), dotted names
     eval_scenes: tuple[str, ...] = ()  # scene specs the trained policies are also tested on (name or name:layouts)
     pair_with: str = "td3"  # the reference cell of the paired comparisons: method, or method:field=value,...
-    cache: str = ""  # the persistent compilation cache's folder, or off (irm_nav.compile_cache); empty: the default
+    cache: str = ""  # the persistent compilation cache's folder, or off (irm_nav.training.compile_cache); empty: the default
 
     def check(self) -> None:
         require(re.fullmatch(r"[\w.-]+", self.name) is not None, f"NAME must be letters, digits, '_', '-' or '.', got {self.name!r}")

@@ -21,9 +21,11 @@ import jax
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import baselines, distributed, envs, records
+from irm_nav import envs, records
+from irm_nav.evaluation import baselines
+from irm_nav.training import distributed
 from irm_nav.agents.common import Hyper
-from irm_nav.evaluation import TestSet
+from irm_nav.evaluation.protocol import TestSet
 from irm_nav.sweep.plan import Cell, SweepConfig, seeds_of
 from irm_nav.training.config import config_to_json
 from irm_nav.training.make import make_train
@@ -183,7 +185,7 @@ def _traces(episodes: dict, run: int, test_set: TestSet) -> list[dict]:
 
 
 def run_reference(sweep: SweepConfig, cell: Cell, test_sets: TestSets) -> dict:
-    """The record of a reference policy's cell (irm_nav.baselines): no training; its test on
+    """The record of a reference policy's cell (irm_nav.evaluation.baselines): no training; its test on
     the sweep's test set (and EVAL_SCENES), once, or once per seed for the random policy."""
     t0 = time.perf_counter()
     trainer = Trainer(cell.config, make_env(cell.config), None, None, None, None, 0)

@@ -21,8 +21,8 @@ import os
 import sys
 import time
 
-from irm_nav import baselines
-from irm_nav.config import ConfigError, replace_checked
+from irm_nav.evaluation import baselines
+from irm_nav.typed_config import ConfigError, replace_checked
 from irm_nav.sweep import store
 from irm_nav.sweep.plan import SweepConfig, plan
 from irm_nav.sweep.program import TestSets, compile_program, run_program, run_reference

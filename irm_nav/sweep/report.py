@@ -55,10 +55,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from irm_nav import envs, records  # noqa: E402
-from irm_nav.drawing import draw_scene  # noqa: E402
+from irm_nav.envs.drawing import draw_scene  # noqa: E402
 from irm_nav.envs import COLLISION, GOAL  # noqa: E402
-from irm_nav.evaluation import episode_starts  # noqa: E402
-from irm_nav.stats import mean_or_nan, t_interval, wilson_interval  # noqa: E402
+from irm_nav.evaluation.protocol import episode_starts  # noqa: E402
+from irm_nav.evaluation.stats import mean_or_nan, t_interval, wilson_interval  # noqa: E402
 from irm_nav.sweep import store  # noqa: E402
 from irm_nav.sweep.plan import Cell, SweepConfig  # noqa: E402
 from irm_nav.sweep.store import other_scenes  # noqa: E402
@@ -82,7 +82,7 @@ TABLE = (
     ("bonus_share_late", "bonus share, last quarter (%)", 100.0, ".1f", 1.0),
 )
 PAIRED = ("success_rate", "detour_timeouts", "timeouts")
-# what the reference rows are (irm_nav.baselines), in their labels
+# what the reference rows are (irm_nav.evaluation.baselines), in their labels
 REFERENCE_ROWS = {"planner": "sees the map: upper reference, 1 run", "dwa": "lidar only, 1 run", "random": "uniform actions"}  # the figures compared seed by seed with the reference
 GOALS_FOR_FIRST = 100  # exploration: env steps until the training episodes reached this many goals
 REACHED = 0.5  # exploration: the held-out success a seed must reach

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from irm_nav import records
-from irm_nav.config import ConfigError
+from irm_nav.typed_config import ConfigError
 from irm_nav.sweep.plan import Cell, SweepConfig, seeds_of
 from irm_nav.training.config import config_to_json
 

@@ -26,7 +26,7 @@ from jax import numpy as jp
 
 from irm_nav import envs
 from irm_nav.agents.common import A3CHyper, Hyper, IntrinsicHyper, LearnerHyper
-from irm_nav.config import ConfigError, from_dict, replace_checked, require, require_range, to_dict
+from irm_nav.typed_config import ConfigError, from_dict, replace_checked, require, require_range, to_dict
 
 Algo = Literal["irm_td3", "icm_td3", "td3", "ddpg", "a3c"]
 
@@ -168,7 +168,7 @@ class TrainConfig:
     discount: float = 0.99
     iterations_per_call: int = 50  # iterations per jitted call (= one log line)
     checkpoint_every_s: float = 120.0
-    devices: int = 1  # data-parallel training over this many devices (irm_nav.distributed); 1: one device
+    devices: int = 1  # data-parallel training over this many devices (irm_nav.training.distributed); 1: one device
     learner: LearnerConfig = LearnerConfig()  # the off-policy agents
     intrinsic: IntrinsicConfig = IntrinsicConfig()  # the bonus of icm_td3 and irm_td3
     a3c: A3CConfig = A3CConfig()

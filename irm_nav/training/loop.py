@@ -10,10 +10,13 @@ from pathlib import Path
 
 import jax
 
-from irm_nav import compile_cache, evaluation, multihost, records
-from irm_nav.checkpoint import Checkpointer, load_config, save_config
-from irm_nav.compile_cache import CompileCounter
-from irm_nav.config import ConfigError
+from irm_nav import records
+from irm_nav.training import compile_cache
+from irm_nav.evaluation import protocol
+from irm_nav.training import multihost
+from irm_nav.training.checkpoint import Checkpointer, load_config, save_config
+from irm_nav.training.compile_cache import CompileCounter
+from irm_nav.typed_config import ConfigError
 from irm_nav.training.config import TrainConfig, config_from_json, config_to_json, run_name
 from irm_nav.training.make import make_train
 from irm_nav.training.metrics import TrainingDiverged, find_nan, summarize_call
@@ -32,10 +35,10 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
     The programs are compiled ahead of the loop (`lower().compile()`): the initial state's
     and the training call's on the critical path, the evaluation's on a worker thread while
     the first calls train. `compile` in the summary holds what that cost and how many
-    programs came from the persistent cache (irm_nav.compile_cache)."""
+    programs came from the persistent cache (irm_nav.training.compile_cache)."""
     from tqdm import tqdm
 
-    from irm_nav.logger import Logger
+    from irm_nav.training.logger import Logger
 
     run_dir = Path(out) / (name or run_name(config))
     if resume:
@@ -94,7 +97,7 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
             evaluate_now = last or (config.eval.every_calls and (call + 1) % config.eval.every_calls == 0)
             eval_summary = evaluate(state) if evaluate_now else {}
             summary.update({f"eval/{k}": float(eval_summary.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass", "spl")})
-            summary.update({f"eval/detour_{k}": float(eval_summary.get("detour", {}).get(k, math.nan)) for k in evaluation.DETOUR_FIGURES})
+            summary.update({f"eval/detour_{k}": float(eval_summary.get("detour", {}).get(k, math.nan)) for k in protocol.DETOUR_FIGURES})
             logger.write(env_steps, summary)
             bar.update(1)
             bar.set_postfix_str(

@@ -9,7 +9,7 @@ a trainer's policy on held-out pairs.
                                                      in one program
 
 Built with a mesh axis name, the functions are one device's share of data-parallel
-training (irm_nav.distributed): their collectives run over that axis.
+training (irm_nav.training.distributed): their collectives run over that axis.
 """
 
 from __future__ import annotations
@@ -19,9 +19,10 @@ from typing import Callable, NamedTuple
 
 import jax
 
-from irm_nav import envs, evaluation
+from irm_nav import envs
+from irm_nav.evaluation import protocol
 from irm_nav.agents import make_agent
-from irm_nav.evaluation import TestSet
+from irm_nav.evaluation.protocol import TestSet
 from irm_nav.training.config import TrainConfig
 from irm_nav.training.metrics import reduce_metrics
 
@@ -71,16 +72,16 @@ def make_test_set(trainer: Trainer, env: envs.NavEnv | None = None) -> TestSet:
     """The held-out test set of the config (eval.seed, eval.episodes, eval.pairs,
     eval.detour_ratio) in `env` (default: the trainer's), with shortest paths and detour pairs."""
     e = trainer.config.eval
-    return evaluation.make_test_set(env or trainer.env, e.seed, e.episodes, e.pairs, e.detour_ratio)
+    return protocol.make_test_set(env or trainer.env, e.seed, e.episodes, e.pairs, e.detour_ratio)
 
 
 def make_evaluate(trainer: Trainer, test_set: TestSet, trace: int = 0):
     """A jitted (state) -> per-episode arrays: the deterministic policy on the test set's
     episodes (the same pairs at every evaluation); `trace` also records the path of the
     first episodes (`run_episodes`)."""
-    return jax.jit(lambda state: evaluation.run_episodes(trainer.env, trainer.agent.policy(state), test_set.keys, trace))
+    return jax.jit(lambda state: protocol.run_episodes(trainer.env, trainer.agent.policy(state), test_set.keys, trace))
 
 
 def summarize_test(episodes: dict, test_set: TestSet) -> dict:
     """The test figures, with SPL and the detour pairs' rates."""
-    return evaluation.summarize(episodes, test_set.shortest, test_set.detour)
+    return protocol.summarize(episodes, test_set.shortest, test_set.detour)

@@ -4,7 +4,7 @@ mesh (data parallel), or independent runs split over them (seeds across devices)
 Environments across devices (`TrainConfig.devices` = n > 1, which
 `irm_nav.training.make.make_train` hands to `data_parallel`). Each device steps num_envs / n environments into its own
 replay shard of buffer_size / n, samples batch_size / n from it, and the agents average
-their gradients and statistics over the mesh axis ENVS (`irm_nav.collectives`), so the
+their gradients and statistics over the mesh axis ENVS (`irm_nav.agents.collectives`), so the
 parameters start from the same key and stay equal on every device, and each update
 follows the gradient of a batch of batch_size. Every function of the trainer is a
 `jax.shard_map` of one device's function. In the global view, the leaves each device
@@ -46,7 +46,7 @@ from jax import numpy as jp
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from irm_nav.config import ConfigError
+from irm_nav.typed_config import ConfigError
 from irm_nav.training.config import TrainConfig
 from irm_nav.training.trainer import Trainer, device_trainer
 

@@ -2,7 +2,7 @@
 
 A caster, `(data, origin, directions) -> distances`, is the one piece that knows how rays
 meet geoms; beam layout, noise and pooling are independent of it. Two casters give the
-same answer: `unrolled` and `broadcast` (irm_nav.raycast; unrolled, the default, casts a
+same answer: `unrolled` and `broadcast` (irm_nav.envs.raycast; unrolled, the default, casts a
 scene's few static geoms of a type one by one, broadcast tests them all together) and `mjx` (vmapped `mjx.ray`, kept as
 the reference and as the oracle of the tests).
 """
@@ -19,8 +19,8 @@ import numpy as np
 from jax import numpy as jp
 from mujoco import mjx
 
-from irm_nav import raycast
-from irm_nav.geometry import OBSTACLE_GROUPS
+from irm_nav.envs import raycast
+from irm_nav.envs.geometry import OBSTACLE_GROUPS
 
 # mjx.ray / mj_ray geom-group mask: the lidar sees obstacles only (not floor, robot, markers).
 LIDAR_GEOMGROUP = tuple(int(g in OBSTACLE_GROUPS) for g in range(6))

@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav import robot
+from irm_nav.envs import robot
 
 LIDAR_OFFSET = 0.12  # m ahead of the axle midpoint (assets/p3dx.xml, site "lidar")
 
@@ -163,7 +163,7 @@ def tune(env, seed: int, episodes: int) -> list[tuple[dict, float]]:
     `seed` (not the test seed), best first."""
     import jax
 
-    from irm_nav.evaluation import run_episodes, summarize
+    from irm_nav.evaluation.protocol import run_episodes, summarize
 
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
     grid = [dict(zip(TUNING_GRID, values)) for values in itertools.product(*TUNING_GRID.values())]

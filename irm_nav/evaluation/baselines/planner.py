@@ -2,7 +2,7 @@
 
 It sees the map (the walls that stay put during an episode), so it is an upper reference,
 not a competitor of the mapless learned policies. Per test episode, on the host: Dijkstra
-from the goal over a free-space grid (`irm_nav.geodesic`, cells keeping `clearance` from the
+from the goal over a free-space grid (`irm_nav.evaluation.geodesic`, cells keeping `clearance` from the
 walls, moves near walls made dearer by `wall_cost` so that the path keeps to the middle of
 doors and corridors) gives every cell's cost to go. In the episode (JAX, vmapped): from the
 robot's cell, `lookahead` steps of steepest descent on that field (8 neighbours, never into
@@ -23,8 +23,8 @@ import jax
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav.evaluation import StatePolicy, TestSet
-from irm_nav.geodesic import FreeSpaceGrid
+from irm_nav.evaluation.protocol import StatePolicy, TestSet
+from irm_nav.evaluation.geodesic import FreeSpaceGrid
 
 # the 8 neighbours of a cell, for the descent
 _NEIGHBOURS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)], np.int32)

@@ -38,7 +38,7 @@ class Checkpointer:
         if step is None:
             raise FileNotFoundError(f"no checkpoint in {self.dir}")
         # the template's placement, where it has one: a data-parallel state comes back split
-        # over the devices as it was (irm_nav.distributed), not gathered onto one
+        # over the devices as it was (irm_nav.training.distributed), not gathered onto one
         abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None)), _nonempty_leaves(template))
         saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         leaves, treedef = jax.tree.flatten(template)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import jax
 
-from irm_nav.evaluation import StatePolicy
+from irm_nav.evaluation.protocol import StatePolicy
 
 
 def make_random(env) -> StatePolicy:

@@ -21,8 +21,8 @@ from pathlib import Path
 import jax
 
 from irm_nav import records
-from irm_nav.checkpoint import Checkpointer
-from irm_nav.config import replace_checked
+from irm_nav.training.checkpoint import Checkpointer
+from irm_nav.typed_config import replace_checked
 from irm_nav.training.config import TrainConfig, config_to_json
 from irm_nav.training.loop import run
 from irm_nav.training.make import make_train

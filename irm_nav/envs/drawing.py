@@ -8,7 +8,8 @@ import jax
 import numpy as np
 from matplotlib.patches import Circle, Polygon
 
-from irm_nav import geometry, robot
+from irm_nav.envs import geometry
+from irm_nav.envs import robot
 
 
 def draw_scene(ax, env, data, ranges=None, trail_s: float = 0.0) -> None:

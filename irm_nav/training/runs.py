@@ -7,8 +7,8 @@ from pathlib import Path
 
 import jax
 
-from irm_nav.checkpoint import Checkpointer, load_config
-from irm_nav.config import ConfigError, replace_checked
+from irm_nav.training.checkpoint import Checkpointer, load_config
+from irm_nav.typed_config import ConfigError, replace_checked
 from irm_nav.training.config import config_from_json
 from irm_nav.training.make import make_train
 

@@ -4,7 +4,7 @@
     dwa      the dynamic window approach on the lidar sectors and the goal (what the learned policies see)
     random   uniform actions (the floor)
 
-`make(name, env, test_set)` -> (policy, context) for `irm_nav.evaluation.run_episodes`;
+`make(name, env, test_set)` -> (policy, context) for `irm_nav.evaluation.protocol.run_episodes`;
 `player(...)` compiles a baseline's test once: seed -> episodes. `DETERMINISTIC` names those
 whose test needs one run (the random policy gets one per seed).
 """
@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import jax
 
-from irm_nav.baselines.dwa import make_dwa
-from irm_nav.baselines.planner import make_planner
-from irm_nav.baselines.random_actions import make_random
-from irm_nav.config import ConfigError
-from irm_nav.evaluation import run_episodes
+from irm_nav.evaluation.baselines.dwa import make_dwa
+from irm_nav.evaluation.baselines.planner import make_planner
+from irm_nav.evaluation.baselines.random_actions import make_random
+from irm_nav.typed_config import ConfigError
+from irm_nav.evaluation.protocol import run_episodes
 
 NAMES = ("planner", "dwa", "random")
 DETERMINISTIC = ("planner", "dwa")

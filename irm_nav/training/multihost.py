@@ -19,7 +19,7 @@ from typing import Mapping
 
 import jax
 
-from irm_nav.config import ConfigError, require
+from irm_nav.typed_config import ConfigError, require
 
 
 def launch_arguments(environ: Mapping[str, str]) -> dict | None:

@@ -1,6 +1,6 @@
 """Cross-device steps of data-parallel training, which vanish on one device.
 
-The agents take an optional mesh axis name (`irm_nav.distributed` builds them with one).
+The agents take an optional mesh axis name (`irm_nav.training.distributed` builds them with one).
 With None every function here returns its input, so single-device code is unchanged;
 with a name, gradients and statistics are averaged over the devices and each device draws
 its own random numbers. `jax.shard_map` and `jax.vmap(..., axis_name=...)` both bind the

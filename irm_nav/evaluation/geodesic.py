@@ -34,7 +34,7 @@ from jax import numpy as jp
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from irm_nav import robot
+from irm_nav.envs import robot
 
 # The 8 moves of the 16-neighbourhood up to reversal, each with the cells its segment
 # crosses (relative to the cell it starts from), which must be free too.

@@ -12,7 +12,7 @@ obs -> action (the agents' deterministic policies) or, wrapped as a `StatePolicy
 pose), a per-episode context (the planner's path) and a key (the random policy).
 
 `summarize` turns the episodes into the paper's test figures, each with a 95 % interval
-(`irm_nav.stats`): Wilson for rates, Student t for means over episodes; NaN where a figure
+(`irm_nav.evaluation.stats`): Wilson for rates, Student t for means over episodes; NaN where a figure
 is undefined (no successes: no ASS). Given the shortest paths it adds SPL, success weighted
 by path length (Anderson et al. 2018, "On evaluation of embodied navigation agents"): the
 mean over episodes of S_i * l_i / max(p_i, l_i), with S_i success, p_i the path driven and
@@ -29,8 +29,8 @@ import numpy as np
 from jax import numpy as jp
 
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
-from irm_nav.geodesic import FreeSpaceGrid
-from irm_nav.stats import mean_or_nan, t_interval, wilson_interval
+from irm_nav.evaluation.geodesic import FreeSpaceGrid
+from irm_nav.evaluation.stats import mean_or_nan, t_interval, wilson_interval
 
 
 class Metric(NamedTuple):
@@ -153,7 +153,7 @@ def make_test_set(env, seed: int, episodes: int, pairs: str = "all", detour_rati
 
 
 def shortest_success_paths(env, episodes: dict, grid: FreeSpaceGrid | None = None) -> np.ndarray:
-    """l_i of SPL for each episode: the shortest collision-free path (`irm_nav.geodesic`)
+    """l_i of SPL for each episode: the shortest collision-free path (`irm_nav.evaluation.geodesic`)
     from its start into the goal disc, i.e. to the goal less `goal_radius`, since an episode
     succeeds on entering the disc, in the episode's wall layout. NaN for pairs the grid
     finds no path between."""
