@@ -56,7 +56,8 @@ from irm_nav.envs import robot
 from irm_nav.envs import sensors
 from irm_nav.typed_config import ConfigError, coerce, replace_checked
 from irm_nav.envs.wrappers import AutoReset
-from irm_nav.training.config import Algo, make_config
+from irm_nav import agents
+from irm_nav.training.config import make_config
 from irm_nav.training.trainer import device_trainer, env_steps_per_call, make_evaluate
 
 SECTIONS = ("physics", "lidar", "env", "train", "compile", "batch", "beams", "obstacles", "mujoco")
@@ -196,7 +197,8 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
     collect_calls = repeats + 1
     config = make_config(preset, algo=algo, **{"eval.every_calls": 0})
     per_call = env_steps_per_call(config)
-    config = replace_checked(config, **{"learner.learning_starts": collect_calls * per_call})
+    collects = hasattr(config.agent, "learning_starts")  # an off-policy agent collects before it updates
+    config = replace_checked(config, **({"agent.learning_starts": collect_calls * per_call} if collects else {}))
     trainer = device_trainer(config)
     t0 = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
@@ -219,12 +221,12 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
     collect_s, full_s = statistics.median(collect[1:]), statistics.median(full)
     updates = float(metrics["count/updates"])
     return {
-        "what": "train", "algo": algo, "preset": preset, "batch": config.num_envs, "batch_size": config.learner.batch_size,
-        "updates_per_step": config.learner.updates_per_step, "hidden": list(config.hidden),
+        "what": "train", "algo": algo, "preset": preset, "batch": config.num_envs, "batch_size": getattr(config.agent, "batch_size", None),
+        "updates_per_step": getattr(config.agent, "updates_per_step", None), "hidden": list(config.hidden),
         "env_steps_per_s": per_call / full_s, "updates_per_s": updates / full_s, "median_s": full_s,
-        # a3c updates from its first call: it has no collect-only phase
-        "collect_only_env_steps_per_s": per_call / collect_s if algo != "a3c" else None,
-        "collect_share": collect_s / full_s if algo != "a3c" else None,
+        # an on-policy agent (a3c) updates from its first call: it has no collect-only phase
+        "collect_only_env_steps_per_s": per_call / collect_s if collects else None,
+        "collect_share": collect_s / full_s if collects else None,
         "compile_s": round(compile_s, 2), "memory_mb": program_memory_mb(interval), **util,
     }
 
@@ -457,7 +459,9 @@ def bench(args: dict) -> dict:
     dynamics = coerce("DYNAMICS", args.pop("DYNAMICS", ("planar", "wheeled")), tuple[Literal["planar", "wheeled"], ...])
     steps = coerce("STEPS", args.pop("STEPS", 100), int)
     repeats = coerce("REPEATS", args.pop("REPEATS", 5), int)
-    algos = coerce("ALGOS", args.pop("ALGOS", ("ddpg", "td3", "icm_td3", "irm_td3", "a3c")), tuple[Algo, ...])
+    algos = coerce("ALGOS", args.pop("ALGOS", tuple(agents.names())), tuple[str, ...])
+    for algo in algos:
+        agents.get(algo)  # a one-line error for an unknown name
     out = Path(args.pop("OUT", "bench"))
     out.mkdir(parents=True, exist_ok=True)
     result = {"device": records.device(), "versions": records.versions(), "repeats": repeats, "rows": []}

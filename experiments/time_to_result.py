@@ -1,5 +1,5 @@
 """`python -m experiments.time_to_result`: time to a target held-out success, per seed, with
-the test of the result (irm_nav/to_target.py).
+the test of the result (irm_nav/training/to_target.py).
 
     python -m experiments.time_to_result [PRESET=cpu|gpu] [TARGET=0.95] [SEEDS=3] [ENV=static_maze]
         [TEST_EPISODES=1000] [OUT=results/time_to_result/<preset>] [CACHE=<folder>|off] [field=value ...]
@@ -7,7 +7,7 @@ the test of the result (irm_nav/to_target.py).
 Each seed trains with the preset (and the training fields given) until its held-out
 success on the validation pairs reaches TARGET, or its budget (STEPS=, total_env_steps)
 ends; the policy it stopped at is tested on TEST_EPISODES test pairs. Prints one row per
-seed and the medians; writes OUT/to_target.json and OUT/to_target.md. The
+seed and the medians; writes OUT/time_to_result.json and OUT/time_to_result.md. The
 persistent compilation cache is on unless CACHE=off: the first seed pays the compiling,
 later seeds load the programs (both times are reported).
 """
@@ -56,7 +56,7 @@ def main(argv: list[str]) -> dict:
               f"device {records.device()}", flush=True)
         result = to_target.measure(config, seeds, out, test_episodes)
         text = to_target.table(result)
-        records.write_text(out / "to_target.md", text + "\n")
+        records.write_text(out / "time_to_result.md", text + "\n")
         print(text)
         return result
 

@@ -3,7 +3,7 @@
 - `UPPER=value` is one of the command's options (`ENV=static_maze`, `OUT=runs`); some stand
   for a config field (`STEPS=` for `total_env_steps`).
 - `lower.dotted=value` sets a config field by its name, into groups with dots
-  (`learner.batch_size=256`, `env.reward_mode=sparse`); `--help` lists every field with
+  (`agent.batch_size=256`, `env.reward_mode=sparse`); `--help` lists every field with
   its type, default and meaning.
 - `--flag` switches; a flag may take the next word as its value (`--ray ADDRESS`).
 
@@ -23,7 +23,7 @@ EXIT_BAD_INPUT = 2
 
 
 class Option(NamedTuple):
-    help: str
+    help: str | Callable[[], str]  # a callable for text read from a registry when --help asks
     field: str | None = None  # the config field the option sets, if it stands for one
 
 
@@ -35,6 +35,7 @@ class Command(NamedTuple):
     value_flags: tuple[str, ...] = ()  # flags that take the next word as their value, if it is not KEY=VALUE or a flag
     fields: object | None = None  # a config whose fields can be set by name, for --help
     fields_note: str = ""  # a line before the fields in --help
+    more_help: Callable[[], str] | None = None  # text after the fields (read when --help asks)
 
 
 class Parsed(NamedTuple):
@@ -80,12 +81,14 @@ def help_text(command: Command) -> str:
     if command.options:
         lines.append("options:")
         width = max(map(len, command.options)) + 2
-        lines += [f"  {name + '=':<{width}} {option.help}" for name, option in command.options.items()]
+        lines += [f"  {name + '=':<{width}} {option.help() if callable(option.help) else option.help}" for name, option in command.options.items()]
     if command.flags:
         lines.append("flags:")
         lines += [f"  {name:<12} {text}" for name, text in command.flags.items()]
     if command.fields is not None:
         lines += ["", command.fields_note or "fields (by name, groups with dots):", describe(command.fields)]
+    if command.more_help is not None:
+        lines += ["", command.more_help()]
     return "\n".join(lines)
 
 

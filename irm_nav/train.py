@@ -11,10 +11,9 @@ import sys
 
 import jax
 
-from irm_nav import cli
-from irm_nav.training import compile_cache
-from irm_nav.training import multihost
-from irm_nav.training.config import TrainConfig, make_config
+from irm_nav import agents, cli, envs
+from irm_nav.training import compile_cache, multihost
+from irm_nav.training.config import TrainConfig, describe_algorithms, make_config
 from irm_nav.training.loop import run
 from irm_nav.training.metrics import TrainingDiverged
 
@@ -22,8 +21,8 @@ COMMAND = cli.Command(
     usage="python -m irm_nav.train [ENV=static_maze] [ALGO=irm_td3] [PRESET=gpu|cpu|paper|test] [field=value ...] [--resume]",
     doc=__doc__,
     options={
-        "ENV": cli.Option("the scene: static_maze, random_boxes, empty, dynamic_obstacles, procedural_maze, trap_probe", "env_name"),
-        "ALGO": cli.Option("irm_td3 (the paper's), icm_td3, td3, ddpg, a3c", "algo"),
+        "ENV": cli.Option(lambda: "the scene: " + ", ".join(envs.names()), "env_name"),
+        "ALGO": cli.Option(lambda: "the algorithm (irm_td3: the paper's): " + ", ".join(agents.names()), "algo"),
         "SEED": cli.Option("the run's seed", "seed"),
         "STEPS": cli.Option("env steps of all environments together", "total_env_steps"),
         "NUM_ENVS": cli.Option("environments stepped together", "num_envs"),
@@ -36,7 +35,8 @@ COMMAND = cli.Command(
     },
     flags={"--resume": "continue OUT/RUN from its last checkpoint, with its saved config"},
     fields=TrainConfig(),
-    fields_note="fields (defaults of the gpu preset; env.* are the scene's own):",
+    fields_note="fields (defaults of the gpu preset; agent.* are the algorithm's own, here irm_td3's; env.* the scene's own):",
+    more_help=describe_algorithms,
 )
 
 
@@ -47,7 +47,7 @@ def main(argv: list[str]) -> dict | None:
         compile_cache.enable(parsed.options.get("CACHE"))
         print(f"{config.algo} on {config.env_name}: {config.num_envs} envs, {config.total_env_steps:,} env steps, "
               f"device {jax.devices()[0].platform}", flush=True)
-        result = run(config, out=parsed.options.get("OUT", "runs"), name=parsed.options.get("RUN"), resume="--resume" in parsed.flags)
+        result = run(config, out=parsed.options.get("OUT", "runs"), name=parsed.options.get("RUN"), resume="--resume" in parsed.flags).summary
         if jax.default_backend() == "cpu":
             print("to go further: a longer run here (STEPS=1000000 reaches about 90 % in twice the time), or on a GPU "
                   "the same `make train ENV=static_maze`, which there trains the gpu preset (4,096 environments; docs/TRAINING.md)")

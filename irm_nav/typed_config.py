@@ -2,10 +2,17 @@
 
 A config class lists its fields with types, defaults and a trailing comment each (the
 --help text), and may define `check()`, which raises `ConfigError` for values out of range.
-A field may itself be a config (a group: `TrainConfig.learner`). `replace_checked` applies
-overrides, by name or by dotted path into groups ("learner.batch_size"), or a dict for a
+A field may itself be a config (a group: `TrainConfig.agent`). `replace_checked` applies
+overrides, by name or by dotted path into groups ("agent.batch_size"), or a dict for a
 whole group, with a one-line error for unknown fields, wrong types and bad choices, before
 anything compiles. `to_dict` / `from_dict` turn a config into JSON-ready dicts and back.
+
+Traced fields. A field annotated `Traced` (a float) is carried into the compiled programs
+as a traced scalar, so that `jax.vmap` can train several of its values in one program; every
+other field fixes shapes or code paths. A class decorated with `@group` gets, from its one
+declaration, `Class.Hyper`: a NamedTuple (a JAX pytree) of its traced fields and of its
+nested groups' `Hyper`s; `hyper(config)` builds it with float32 leaves, and
+`traced_fields(config)` lists the dotted names.
 """
 
 from __future__ import annotations
@@ -15,7 +22,50 @@ import inspect
 import re
 import types
 import typing
-from typing import Any, Literal, get_args, get_origin
+from typing import Annotated, Any, Literal, get_args, get_origin
+
+TRACED = "traced"
+Traced = Annotated[float, TRACED]  # a float field carried into the programs as a traced scalar
+
+
+def group(cls):
+    """Class decorator: a frozen dataclass with `Hyper`, the NamedTuple of its traced part
+    (its `Traced` fields, and the `Hyper` of each field whose type is a group)."""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
+    names = tuple(f.name for f in dataclasses.fields(cls) if _is_traced(hints[f.name]) or _is_group(hints[f.name]))
+    hyper_class = typing.NamedTuple(f"{cls.__name__}Hyper", [(name, Any) for name in names])
+    hyper_class.__module__, hyper_class.__qualname__ = cls.__module__, f"{cls.__qualname__}.Hyper"
+    cls.Hyper = hyper_class
+    return cls
+
+
+def _is_traced(hint) -> bool:
+    return get_origin(hint) is Annotated and TRACED in hint.__metadata__
+
+
+def _is_group(hint) -> bool:
+    return isinstance(hint, type) and "Hyper" in vars(hint)
+
+
+def hyper(config):
+    """The traced part of a `@group` config: its `Hyper` with float32 scalars (a pytree)."""
+    from jax import numpy as jp
+
+    values = {}
+    for name in type(config).Hyper._fields:
+        value = getattr(config, name)
+        values[name] = hyper(value) if _is_group(type(value)) else jp.float32(value)
+    return type(config).Hyper(**values)
+
+
+def traced_fields(config, prefix: str = "") -> set[str]:
+    """Dotted names of a `@group` config's traced fields (a sweep vmaps lists of these)."""
+    out = set()
+    for name in type(config).Hyper._fields if _is_group(type(config)) else ():
+        value = getattr(config, name)
+        out |= traced_fields(value, f"{prefix}{name}.") if _is_group(type(value)) else {prefix + name}
+    return out
 
 
 class ConfigError(ValueError):
@@ -116,6 +166,8 @@ def coerce(name: str, value: Any, hint) -> Any:
                 errors.append(str(error))
         raise ConfigError(errors[0])
     if origin is tuple:
+        if isinstance(value, str) and value.strip().lower() in ("", "none"):
+            return ()  # the empty list (`intrinsic.modules=none`)
         items = value.split(",") if isinstance(value, str) else value
         if not isinstance(items, (tuple, list)):
             raise ConfigError(f"{name} must be a comma-separated list, got {value!r}")
@@ -180,6 +232,7 @@ def parse_key_values(argv: list[str]) -> dict[str, str]:
 def describe(config, prefix: str = "") -> str:
     """One line per field: its name (dotted into groups), type, default and comment (for --help)."""
     hints = typing.get_type_hints(type(config))
+    traced = set(type(config).Hyper._fields) if _is_group(type(config)) else set()
     notes = field_comments(type(config))
     lines = []
     for f in dataclasses.fields(config):
@@ -191,6 +244,7 @@ def describe(config, prefix: str = "") -> str:
             continue
         hint = hints[f.name]
         kind = "|".join(map(repr, get_args(hint))) if get_origin(hint) is Literal else getattr(hint, "__name__", str(hint))
+        kind += " (traced)" if f.name in traced else ""
         note = notes.get(f.name, "")
         lines.append(f"  {prefix + f.name:<34} {kind:<24} default {value!r}" + (f"  # {note}" if note else ""))
     return "\n".join(lines)

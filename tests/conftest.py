@@ -93,7 +93,7 @@ TINY = {"env_name": "empty", "total_env_steps": 1_600, "env.max_steps": 60}
 def tiny_run_config(**overrides) -> TrainConfig:
     """TINY irm_td3, a checkpoint after each call, updates from the second call on
     (learning_starts is one step past the first)."""
-    return make_config("test", **TINY, checkpoint_every_s=0.0, **{"eval.every_calls": 0, "learner.learning_starts": 801, **overrides})
+    return make_config("test", **TINY, checkpoint_every_s=0.0, **{"eval.every_calls": 0, "agent.learning_starts": 801, **overrides})
 
 
 @pytest.fixture(scope="session")
@@ -110,9 +110,9 @@ def tiny_run(tmp_path_factory):
 # The small sweep of tests/test_sweep.py, which tests/test_ray_sweep.py runs again on Ray
 # and compares cell by cell: one program, td3 with two actor learning rates x 2 seeds,
 # vmapped together, also tested on held-out mazes.
-SMALL_SWEEP = ["--quick", "NAME=ci", "METHODS=td3", "SCENES=empty", "learner.actor_lr=0.001|0.003", "env.max_steps=30",
+SMALL_SWEEP = ["--quick", "NAME=ci", "METHODS=td3", "SCENES=empty", "agent.actor_lr=0.001|0.003", "env.max_steps=30",
                "STEPS=800", "EPISODES=12", "TRACE=2", "BOOTSTRAP=100", "EVAL_SCENES=procedural_maze:test"]
-SMALL_SWEEP_CELLS = ["empty-dense-td3-learner.actor_lr=0.001", "empty-dense-td3-learner.actor_lr=0.003"]
+SMALL_SWEEP_CELLS = ["empty-dense-td3-agent.actor_lr=0.001", "empty-dense-td3-agent.actor_lr=0.003"]
 
 
 class SweepRun(NamedTuple):

@@ -20,12 +20,13 @@ from tests.point_env import PointGoal
 
 DEVICES = 4
 # 16 environments (4 per device), batches of 32 (8 per device) from iteration 4 on, 2 calls
-SMALL = {"num_envs": 16, "learner.batch_size": 32, "learner.learning_starts": 64, "iterations_per_call": 10, "devices": DEVICES}
+SMALL = {"num_envs": 16, "agent.batch_size": 32, "agent.learning_starts": 64, "iterations_per_call": 10, "devices": DEVICES}
 
 
 def config(algo: str) -> TrainConfig:
     steps = SMALL["num_envs"] * SMALL["iterations_per_call"] * (5 if algo == "a3c" else 1) * 2
-    return make_config("test", algo=algo, total_env_steps=steps, **SMALL)
+    own = {k: v for k, v in SMALL.items() if algo != "a3c" or not k.startswith("agent.")}  # a3c has no replay
+    return make_config("test", algo=algo, total_env_steps=steps, **own)
 
 
 def assert_trees_close(a, b):
@@ -67,7 +68,7 @@ def test_environments_are_split_over_the_devices_and_parameters_replicated(shard
         assert leaf.sharding.is_fully_replicated and len(leaf.sharding.device_set) == DEVICES
     if hasattr(state, "buffer"):
         shards = state.buffer.experience.obs.shape  # (devices, ..., capacity of a shard, obs)
-        assert shards[0] == DEVICES and np.prod(shards[1:-1]) == trainer.config.learner.buffer_size // DEVICES  # one replay shard per device
+        assert shards[0] == DEVICES and np.prod(shards[1:-1]) == trainer.config.agent.buffer_size // DEVICES  # one replay shard per device
 
 
 def test_a_checkpoint_of_a_sharded_state_restores_split_as_it_was(sharded_and_simulated, tmp_path):
@@ -85,7 +86,7 @@ def test_runs_split_over_devices_equal_the_vmapped_runs_on_one():
     # four, one per device, against the same three vmapped on one device
     trainer = make_train(make_config("test", algo="td3", total_env_steps=320, **{**SMALL, "devices": 1}), PointGoal())
     hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), trainer.config.hyper())
-    hypers = hypers._replace(learner=hypers.learner._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2])))
+    hypers = hypers._replace(agent=hypers.agent._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2])))
     keys = jp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1), jax.random.PRNGKey(0)])
     evaluate = lambda state: state.learner.actor
     results = {}

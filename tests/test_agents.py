@@ -6,13 +6,25 @@ import pytest
 from jax import numpy as jp
 
 from irm_nav.agents import losses
-from irm_nav.agents.common import IntrinsicHyper, RunningMeanStd
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
-from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
+from irm_nav.agents.common import RunningMeanStd
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig
 from irm_nav.agents.replay import Transition
+from irm_nav.agents.td3 import TD3Learner
+from irm_nav.training.config import make_config
+from irm_nav.typed_config import hyper
 
 OBS, ACT = 6, 2
-HYPER = TD3Hyper(*(jp.float32(x) for x in (1e-3, 1e-3, 0.05, 0.2, 0.5, 0.0, 0.99)))
+
+
+def td3_learner(algo="td3", head=False, obs=OBS, **agent):
+    """A TD3 learner of 16-16 networks, its config's traced scalars (learning rates 1e-3,
+    tau 0.05, smoothing noise 0.2 clipped at 0.5) and the config."""
+    config = make_config("test", algo=algo, hidden=(16, 16),
+                         agent={"actor_lr": 1e-3, "critic_lr": 1e-3, "tau": 0.05, "policy_noise": 0.2, "noise_clip": 0.5, **agent})
+    return TD3Learner(config, obs, ACT, head), config.hyper(), config
+
+
+_, HYPER, _ = td3_learner()
 
 
 def batch(key, n=32, terminal_every=4):
@@ -59,7 +71,7 @@ def test_td3_target_matches_hand_computation():
 
 
 def test_td3_delays_actor_and_moves_targets_by_tau():
-    td3 = TD3(LearnerSpec(heads=2, policy_delay=2), (16, 16), OBS, ACT)
+    td3, _, _ = td3_learner(heads=2, policy_delay=2, target_every=2)
     state = td3.init(jax.random.PRNGKey(0), HYPER)
     update = jax.jit(td3.update)
     leaf = lambda tree: np.asarray(jax.tree.leaves(tree)[0])
@@ -84,7 +96,7 @@ def test_td3_delays_actor_and_moves_targets_by_tau():
 
 
 def test_every_critic_layer_gets_a_gradient():
-    td3 = TD3(LearnerSpec(), (16, 16), OBS, ACT)
+    td3, _, _ = td3_learner()
     state = td3.init(jax.random.PRNGKey(0), HYPER)
     b = batch(jax.random.PRNGKey(1))
     target = jp.ones(32)
@@ -95,13 +107,11 @@ def test_every_critic_layer_gets_a_gradient():
 
 
 def test_ddpg_is_one_critic_without_smoothing_or_delay():
-    from irm_nav.agents import ALGORITHMS
-
-    spec = ALGORITHMS["ddpg"].learner
-    assert (spec.heads, spec.policy_delay, spec.target_smoothing) == (1, 1, False)
-    td3 = TD3(spec, (16, 16), OBS, ACT)
-    state = td3.init(jax.random.PRNGKey(0), HYPER)
-    new, metrics = td3.update(state, batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2), HYPER)
+    td3, hyper, config = td3_learner("ddpg")
+    c = config.agent
+    assert (c.heads, c.policy_delay, c.target_every, c.target_smoothing) == (1, 1, 1, False)
+    state = td3.init(jax.random.PRNGKey(0), hyper)
+    new, metrics = td3.update(state, batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2), hyper)
     assert float(metrics["actor_updates"]) == 1.0  # actor every step
     # the target uses the target actor's action exactly (no noise): same key-independent value
     b = batch(jax.random.PRNGKey(5))
@@ -110,12 +120,13 @@ def test_ddpg_is_one_critic_without_smoothing_or_delay():
     np.testing.assert_array_equal(np.asarray(y1), np.asarray(y2))
 
 
-INTRINSIC_HYPER = IntrinsicHyper(*map(jp.float32, (1.0, 1e-3, 0.2, 1.0, 0.99)))  # weight, lr, beta, eta, gamma
+INTRINSIC = IntrinsicConfig(modules=("icm", "rem"), weight=1.0, lr=1e-3, icm_beta=0.2, icm_eta=1.0, gamma=0.99)
+INTRINSIC_HYPER = hyper(INTRINSIC)
 
 
 @pytest.fixture(scope="module")
 def intrinsic():
-    module = Intrinsic(IntrinsicSpec(use_icm=True, use_rem=True, hidden=(64, 64), features=16), OBS, ACT)
+    module = Intrinsic(IntrinsicConfig(modules=("icm", "rem"), hidden=(64, 64), features=16), OBS, ACT)
     state = module.init(jax.random.PRNGKey(0), 8, INTRINSIC_HYPER)
     return module, state
 
@@ -170,10 +181,10 @@ def test_intrinsic_return_stops_at_episode_end(intrinsic):
 
 
 def test_irm_combination():
-    module = Intrinsic(IntrinsicSpec(use_icm=True, use_rem=True), OBS, ACT)
+    module = Intrinsic(IntrinsicConfig(modules=("icm", "rem")), OBS, ACT)
     r = module.combine(jp.array([1.0, 4.0, 0.0]), jp.array([1.0, 1.0, 2.0]))
     np.testing.assert_allclose(np.asarray(r), [1.0, 7.0 / 3.0, 2.0 / 3.0], rtol=1e-6)
-    only_icm = Intrinsic(IntrinsicSpec(use_icm=True, use_rem=False), OBS, ACT)
+    only_icm = Intrinsic(IntrinsicConfig(modules=("icm",)), OBS, ACT)
     np.testing.assert_allclose(np.asarray(only_icm.combine(jp.array([2.0]), jp.array([5.0]))), [2.0])
 
 
@@ -259,14 +270,28 @@ def test_a2c_advantages_are_standardised_per_batch():
 
 
 def test_policy_delay_defaults_to_each_algorithms_own_and_can_equalise_actor_updates():
-    from irm_nav.agents import make_agent
-    from irm_nav.training.config import make_config
-    from tests.point_env import PointGoal
-
-    delay = lambda algo, **kw: make_agent(make_config("test", algo=algo, **kw), PointGoal()).learner.spec.policy_delay
+    delay = lambda algo, **kw: make_config("test", algo=algo, **kw).agent.policy_delay
     assert (delay("td3"), delay("irm_td3"), delay("ddpg")) == (2, 2, 1)
     # the fair arms: TD3 with DDPG's actor-update count, DDPG with TD3's
-    assert (delay("td3", **{"learner.policy_delay": 1}), delay("ddpg", **{"learner.policy_delay": 2})) == (1, 2)
+    assert (delay("td3", **{"agent.policy_delay": 1}), delay("ddpg", **{"agent.policy_delay": 2})) == (1, 2)
+
+
+def test_targets_move_at_their_own_rate_whatever_the_actor_delay():
+    # policy delay 1 (an actor step at every critic step) with targets every third step
+    td3, hyper, _ = td3_learner(policy_delay=1, target_every=3)
+    state = td3.init(jax.random.PRNGKey(0), hyper)
+    update = jax.jit(td3.update)
+    leaf = lambda tree: np.asarray(jax.tree.leaves(tree)[0])
+    for i in range(1, 7):
+        previous = state
+        state, metrics = update(state, batch(jax.random.PRNGKey(i)), jax.random.PRNGKey(100 + i), hyper)
+        assert float(metrics["actor_updates"]) == 1.0
+        moved = not np.array_equal(leaf(state.target_critic), leaf(previous.target_critic))
+        assert moved == (i % 3 == 0)
+        if moved:
+            expected = jax.tree.map(lambda t, o: 0.05 * o + 0.95 * t, previous.target_actor, state.actor)
+            for got, want in zip(jax.tree.leaves(state.target_actor), jax.tree.leaves(expected)):
+                np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6, atol=1e-7)
 
 
 def test_c51_projection_against_a_hand_computation():
@@ -295,18 +320,17 @@ def test_c51_target_takes_the_head_with_the_smaller_expectation():
 
 def test_per_environment_noise_levels_are_drawn_in_range_and_again_when_an_episode_ends():
     from irm_nav.agents import make_agent
-    from irm_nav.training.config import make_config
     from tests.point_env import PointGoal
 
-    config = make_config("test", algo="td3", num_envs=64, learner=dict(expl_noise_per_env=(0.05, 0.4), learning_starts=0))
+    config = make_config("test", algo="td3", num_envs=64, agent=dict(expl_noise_per_env=(0.05, 0.4), learning_starts=0))
     agent = make_agent(config, PointGoal())
     state = agent.init(jax.random.PRNGKey(0), config.hyper())
-    sigma = np.asarray(state.sigma)
+    sigma = np.asarray(state.exploration)
     assert sigma.min() >= 0.05 and sigma.max() <= 0.4 and np.std(sigma) > 0.05
     step = jax.jit(agent.iteration)
     new, _ = step(state)
     ended = np.asarray(new.env_state.done) > 0
-    np.testing.assert_array_equal(np.asarray(new.sigma)[~ended], sigma[~ended])
+    np.testing.assert_array_equal(np.asarray(new.exploration)[~ended], sigma[~ended])
     for _ in range(30):  # PointGoal's episodes last at most 20 steps: every environment has ended one
         new, _ = step(new)
-    assert np.all(np.asarray(new.sigma) != sigma)
+    assert np.all(np.asarray(new.exploration) != sigma)

@@ -25,7 +25,7 @@ def test_tiny_bench_writes_rows_and_adds_to_them(tmp_path):
     [
         (["SECTIONS=lidar,gpu"], "unknown bench section(s) gpu; choose from: physics, lidar, env"),
         (["STEPS=many"], "STEPS must be an integer, got 'many'"),
-        (["ALGOS=ppo"], "ALGOS='ppo' is not valid; choose one of:"),
+        (["ALGOS=ppo"], "unknown algorithm 'ppo'; choose one of:"),
         (["ENV=moon"], "unknown environment 'moon'; choose one of:"),
         (["COLOUR=red"], "unknown option COLOUR; valid options: SECTIONS"),
     ],

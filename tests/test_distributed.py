@@ -13,13 +13,13 @@ from jax import numpy as jp
 
 from irm_nav import train
 from irm_nav.training import multihost
-from irm_nav.agents.common import IntrinsicHyper
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
-from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig
+from irm_nav.agents.td3 import TD3Learner
 from irm_nav.sweep.plan import plan
 from experiments import sweep
 from irm_nav.training.config import make_config
 from irm_nav.typed_config import ConfigError
+from irm_nav.typed_config import hyper as typed_hyper
 from irm_nav.agents.replay import Transition
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,8 +54,9 @@ def assert_trees_close(a, b):
 def test_td3_updates_on_shards_equal_the_updates_on_their_whole_batch():
     # two updates: the critic, then (policy_delay 2) the actor and the Polyak targets; no
     # target smoothing noise, so the devices' own keys play no part
-    hyper = TD3Hyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 1.0, 0.99)))
-    whole, sharded = TD3(LearnerSpec(), (16, 16), OBS, ACT), TD3(LearnerSpec(), (16, 16), OBS, ACT, axis_name=AXIS)
+    config = make_config("test", algo="td3", hidden=(16, 16), agent={"policy_noise": 0.0, "tau": 0.005})
+    hyper = config.hyper()
+    whole, sharded = TD3Learner(config, OBS, ACT), TD3Learner(config, OBS, ACT, axis_name=AXIS)
     state = jax.jit(whole.init)(jax.random.PRNGKey(0), hyper)
     batches = [random_batch(i) for i in (1, 2)]
     key = jax.random.PRNGKey(3)
@@ -72,8 +73,8 @@ def test_td3_updates_on_shards_equal_the_updates_on_their_whole_batch():
 def test_icm_rem_and_their_normalisers_on_shards_equal_the_whole_batch():
     # one step of collecting (intrinsic rewards, normalised by running statistics of all the
     # environments' returns and observations) and one update of both modules
-    hyper = IntrinsicHyper(*map(jp.float32, (1.0, 1e-3, 0.2, 0.01, 0.99)))
-    config = IntrinsicSpec(use_icm=True, use_rem=True, hidden=(16, 16), features=8)
+    config = IntrinsicConfig(modules=("icm", "rem"), hidden=(16, 16), features=8, weight=1.0, lr=1e-3, icm_beta=0.2, icm_eta=0.01, gamma=0.99)
+    hyper = typed_hyper(config)
     whole, sharded = Intrinsic(config, OBS, ACT), Intrinsic(config, OBS, ACT, axis_name=AXIS)
     batch = random_batch(4)
     data = (batch.obs, batch.action, batch.next_obs, batch.terminal, batch.reward)  # one environment per transition
@@ -101,7 +102,7 @@ def test_icm_rem_and_their_normalisers_on_shards_equal_the_whole_batch():
     "overrides, message",
     [
         ({"devices": 3}, "num_envs (16) must be a multiple of devices (3): each device takes an equal share"),
-        ({"devices": 4, "learner.batch_size": 66}, "learner.batch_size (66) must be a multiple of devices (4)"),
+        ({"devices": 4, "agent.batch_size": 66}, "agent.batch_size (66) must be a multiple of devices (4)"),
         ({"devices": 0}, "devices must be >= 1, got 0"),
     ],
 )

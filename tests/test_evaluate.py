@@ -35,10 +35,10 @@ def test_evaluate_writes_every_figure(tiny_run, tmp_path, capsys):
 
 def test_errors_are_one_line_not_tracebacks(tiny_run, tmp_path, capsys):
     run_dir, _ = tiny_run
-    swapped = tmp_path / "swapped"  # the checkpoint of an irm_td3 run under the config of a td3 run
+    swapped = tmp_path / "swapped"  # the checkpoint of an irm_td3 run under the config of a td3 run (no ICM, no REM)
     shutil.copytree(run_dir, swapped)
     config = json.loads((swapped / "config.json").read_text())
-    (swapped / "config.json").write_text(json.dumps({**config, "algo": "td3"}))
+    (swapped / "config.json").write_text(json.dumps({**config, "algo": "td3", "intrinsic": {**config["intrinsic"], "modules": []}}))
     cases = [
         ([f"RUN={tmp_path / 'nowhere'}"], "config.json not found: is"),
         ([f"RUN={run_dir}", "ALGO=td3"], "holds a run of irm_td3 on empty, but ALGO=td3 was asked for"),

@@ -6,12 +6,10 @@ import numpy as np
 import pytest
 from jax import numpy as jp
 
-from irm_nav.agents import ALGORITHMS
-from irm_nav.agents.common import IntrinsicHyper
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec
-from irm_nav.agents.off_policy import OffPolicyAgent
-from irm_nav.agents.td3 import TD3, LearnerSpec, TD3Hyper
-from irm_nav.typed_config import ConfigError
+from irm_nav.agents import make_agent
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicConfig
+from irm_nav.agents.td3 import TD3Learner
+from irm_nav.typed_config import ConfigError, hyper
 from irm_nav.training.config import make_config
 from irm_nav.training.metrics import summarize_call
 from irm_nav.agents.replay import Transition
@@ -19,12 +17,12 @@ from tests.point_env import PointGoal
 
 OBS, ACT, ENVS = 6, 2, 8
 GAMMA = 0.9
-HYPER = IntrinsicHyper(*map(jp.float32, (1.0, 1e-3, 0.2, 1.0, GAMMA)))  # weight, lr, beta, eta, gamma
+HYPER = hyper(IntrinsicConfig(weight=1.0, lr=1e-3, icm_beta=0.2, icm_eta=1.0, gamma=GAMMA))
 
 
-def module(**overrides):
-    config = IntrinsicSpec(use_icm=True, use_rem=True, hidden=(16, 16), features=8, **overrides)
-    return Intrinsic(config, OBS, ACT)
+def module(inputs=None, **overrides):
+    config = IntrinsicConfig(modules=("icm", "rem"), hidden=(16, 16), features=8, **overrides)
+    return Intrinsic(config, OBS, ACT, inputs)
 
 
 def rollout(seed: int, steps: int):
@@ -53,7 +51,7 @@ def test_bonus_is_r_hat_in_units_of_the_external_returns_std(scale):
     obs, action, next_obs, done, reward = rollout(1, 12)
     collect = jax.jit(m.collect)
     for t in range(12):
-        icm, rem = m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.eta)
+        icm, rem = m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.icm_eta)
         bonus, state, metrics = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER)
     # the statistics of everything seen: the variance of every step's discounted external return
     returns = discounted(np.asarray(reward), np.asarray(done), GAMMA)
@@ -71,7 +69,7 @@ def test_module_returns_restart_at_episode_ends_only_when_episodic(episodic):
     obs, action, next_obs, done, reward = rollout(2, 6)
     raw = []
     for t in range(6):  # the modules do not learn here, so the raw rewards are those of a fixed module ...
-        raw.append(np.asarray(m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.eta)[1]))
+        raw.append(np.asarray(m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.icm_eta)[1]))
         _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER)
     # ... but obs_rms moves, so compare each step's return with the raw rewards it was fed
     expected = discounted(np.stack(raw), np.asarray(done), GAMMA, episodic)[-1] * (1 - np.asarray(done[-1]) if episodic else 1)
@@ -92,7 +90,7 @@ def test_without_the_command_slots_the_inverse_model_cannot_read_the_action():
 
     losses = {}
     for name, inputs in (("full", None), ("no_command", tuple(range(OBS - ACT)))):
-        m = Intrinsic(IntrinsicSpec(True, False, (32, 32), 16, inputs), OBS, ACT)
+        m = Intrinsic(IntrinsicConfig(modules=("icm",), hidden=(32, 32), features=16), OBS, ACT, inputs)
         state = m.init(jax.random.PRNGKey(0), 8, HYPER)
         state = state.replace(obs_rms=state.obs_rms.update(jp.concatenate(data(jax.random.PRNGKey(1), 4096)[::2])))
 
@@ -119,7 +117,7 @@ def test_the_env_names_its_command_slots(get_env):
 
 def agent_with(**overrides):
     config = make_config("test", algo="irm_td3", **overrides)
-    return OffPolicyAgent(ALGORITHMS["irm_td3"], config, PointGoal()), config
+    return make_agent(config, PointGoal()), config
 
 
 def test_weight_schedule_constant_and_linear():
@@ -141,25 +139,30 @@ def replayed(n=16, seed=3):
 
 @pytest.mark.parametrize("source", ["stored", "recomputed"])
 def test_the_critic_learns_stored_or_recomputed_bonuses_with_their_weight(source):
-    agent, config = agent_with(intrinsic=dict(weight=0.5, reward=source), learner=dict(n_step=1))
+    agent, config = agent_with(intrinsic=dict(weight=0.5, reward=source), agent=dict(n_step=1))
     h = config.hyper()
     state = jax.jit(agent.init)(jax.random.PRNGKey(0), h)
     b = replayed()._replace(step_intrinsic=None, step_terminal=None)
     got = agent.critic_batch(b, state.intrinsic, h, jp.float32(0.5))
-    bonus = b.intrinsic if source == "stored" else agent.intrinsic.bonus(state.intrinsic, b.obs, b.action, b.step_obs, h.intrinsic.eta)
+    bonus = b.intrinsic if source == "stored" else agent.intrinsic.bonus(state.intrinsic, b.obs, b.action, b.step_obs, h.intrinsic.icm_eta)
     np.testing.assert_allclose(np.asarray(got.reward), np.asarray(b.reward + 0.5 * bonus), rtol=1e-6)
     if source == "recomputed":  # from the current modules: not what was stored
         assert not np.allclose(np.asarray(bonus), np.asarray(b.intrinsic))
 
 
+def head_learner(**agent):
+    """A TD3 learner with the intrinsic head: no smoothing noise, intrinsic discount 0.8."""
+    config = make_config("test", algo="td3", hidden=(16, 16), agent={"policy_noise": 0.0, **agent}, intrinsic={"gamma": 0.8})
+    return TD3Learner(config, 5, 2, intrinsic_head=True), config.hyper()
+
+
 @pytest.mark.parametrize("episodic", [True, False])
 def test_intrinsic_head_targets_cut_only_episodic_bonuses(episodic):
-    td3 = TD3(LearnerSpec(intrinsic_head=True), (16, 16), 5, 2)
-    hyper = TD3Hyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))  # no smoothing noise
-    state = td3.init(jax.random.PRNGKey(0), hyper)
+    td3, h = head_learner()
+    state = td3.init(jax.random.PRNGKey(0), h)
     b = replayed()
     b = b._replace(continued_obs=None if episodic else b.obs[::-1])  # every first step ended an episode
-    _, metrics = td3.update(state, b, jax.random.PRNGKey(1), hyper)
+    _, metrics = td3.update(state, b, jax.random.PRNGKey(1), h, jp.float32(0.7))
     critic = lambda obs: td3.critic.apply(state.target_critic, obs, td3.actor.apply(state.target_actor, obs))  # (heads, n, 2)
     if episodic:
         expected_int = b.step_intrinsic  # terminal: no bootstrap
@@ -171,11 +174,10 @@ def test_intrinsic_head_targets_cut_only_episodic_bonuses(episodic):
 
 
 def test_actor_ascends_external_plus_weighted_intrinsic_value():
-    td3 = TD3(LearnerSpec(intrinsic_head=True, policy_delay=1), (16, 16), 5, 2)
-    hyper = TD3Hyper(*map(jp.float32, (1e-3, 1e-3, 0.005, 0.0, 0.5, 0.7, 0.8)))
-    state = td3.init(jax.random.PRNGKey(0), hyper)
+    td3, h = head_learner(policy_delay=1)
+    state = td3.init(jax.random.PRNGKey(0), h)
     b = replayed()
-    new, metrics = td3.update(state, b, jax.random.PRNGKey(1), hyper)
+    new, metrics = td3.update(state, b, jax.random.PRNGKey(1), h, jp.float32(0.7))
     # with policy_delay 1 the actor steps at once, against the critic this update produced
     q = td3.critic.apply(new.critic, b.obs, td3.actor.apply(state.actor, b.obs))[0]
     assert float(metrics["loss/actor"]) == pytest.approx(-float(jp.mean(q[:, 0] + 0.7 * q[:, 1])), rel=1e-5)
@@ -185,7 +187,7 @@ def test_actor_ascends_external_plus_weighted_intrinsic_value():
     "overrides, message",
     [
         ({"intrinsic.episodic": False}, "episodic=false needs value=separate"),
-        ({"intrinsic.reward": "recomputed", "learner.n_step": 3}, "intrinsic.reward=recomputed needs learner.n_step=1 or intrinsic.value=separate"),
+        ({"intrinsic.reward": "recomputed", "agent.n_step": 3}, "intrinsic.reward=recomputed needs agent.n_step=1 or intrinsic.value=separate"),
         ({"intrinsic.schedule": "linear"}, "schedule=linear needs decay_steps >= 1"),
         ({"intrinsic.scale": "huge"}, "scale='huge' is not valid; choose one of: 'extrinsic', 'none'"),
     ],

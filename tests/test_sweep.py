@@ -16,15 +16,18 @@ FILES = ("table1.md", "table1.csv", "fig5_steps_hist.png", "fig6_timeouts.png", 
 
 
 def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
-    config, _ = sweep.parse_args(["--quick", "METHODS=td3,a3c", "REWARDS=dense,sparse", "learner.actor_lr=0.001|0.003", "learner.n_step=1|3",
+    config, _ = sweep.parse_args(["--quick", "METHODS=td3,a3c", "REWARDS=dense,sparse", "agent.actor_lr=0.001|0.003", "agent.n_step=1|3",
                                   "env.max_steps=50"])
     programs = plan.plan(config)
-    assert len(programs) == 2 * 2 * 2  # methods x reward modes x n_step values
-    assert all(len(program) == 2 for program in programs)  # the two actor_lr values train together
+    # td3: reward modes x n_step values, the two actor_lr values in each; a3c has neither field
+    td3_programs = [p for p in programs if p[0].method == "td3"]
+    assert len(td3_programs) == 2 * 2 and len(programs) == len(td3_programs) + 2
+    assert all(len(program) == 2 for program in td3_programs)  # the two actor_lr values train together
+    assert all(len(p) == 1 and p[0].values == () for p in programs if p[0].method == "a3c")
     first = programs[0]
-    assert [cell.id for cell in first] == ["static_maze-dense-td3-learner.n_step=1-learner.actor_lr=0.001",
-                                           "static_maze-dense-td3-learner.n_step=1-learner.actor_lr=0.003"]
-    assert [cell.config.learner.actor_lr for cell in first] == [0.001, 0.003] and first[0].config.learner.n_step == 1
+    assert [cell.id for cell in first] == ["static_maze-dense-td3-agent.n_step=1-agent.actor_lr=0.001",
+                                           "static_maze-dense-td3-agent.n_step=1-agent.actor_lr=0.003"]
+    assert [cell.config.agent.actor_lr for cell in first] == [0.001, 0.003] and first[0].config.agent.n_step == 1
     assert (first[0].config.env.max_steps, first[0].config.env.reward_mode) == (50, "dense")
     assert programs[-1][0].config.algo == "a3c" and programs[-1][0].config.env.reward_mode == "sparse"
     assert first[0].config.total_env_steps == plan.QUICK_SIZING["total_env_steps"]
@@ -36,8 +39,8 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["METHODS=td3,ppo"], "methods='ppo' is not valid; choose one of: 'irm_td3', 'icm_td3', 'td3', 'ddpg', 'a3c'"),
-        (["learner.actor_lr=0.1|0.1"], "learner.actor_lr lists a value twice: 0.1|0.1"),
+        (["METHODS=td3,ppo"], "methods='ppo' is not valid; choose one of: 'ddpg', 'a3c', 'td3', 'icm_td3', 'irm_td3'"),
+        (["agent.actor_lr=0.1|0.1"], "agent.actor_lr lists a value twice: 0.1|0.1"),
         (["SCENES=moon"], "unknown scene 'moon'; choose one of: static_maze, random_boxes, empty, dynamic_obstacles, procedural_maze"),
         (["EVAL_SCENES=moon"], "unknown environment 'moon'; choose one of: static_maze"),
         (["EVAL_SCENES=empty:test"], "scene spec 'empty:test': empty has one layout; ':test' applies to scenes with layout pools"),
@@ -46,7 +49,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
         (["SEEDS=0"], "seeds must be >= 1, got 0"),
         (["FOO=1"], "unknown option FOO; valid options: NAME, METHODS"),
         (["algo=td3"], "set algo with METHODS, not algo="),
-        (["learner.tau=x"], "tau must be a number, got 'x'"),
+        (["agent.tau=x"], "tau must be a number, got 'x'"),
         (["env.reward_mode=sparse"], "set env.reward_mode with REWARDS"),
         (["num_envs=8|0"], "num_envs must be >= 1, got 0"),
         (["env.max_steps=many"], "max_steps must be an integer, got 'many'"),
@@ -72,11 +75,11 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["smoke_run"] and "SMOKE RUN" in summary["note"] and len(summary["table"]) == 2
     row = summary["table"][0]
-    assert (row["method"], row["seeds"], row["episodes_per_seed"], row["values"]) == ("td3", 2, 12, {"learner.actor_lr": "0.001"})
+    assert (row["method"], row["seeds"], row["episodes_per_seed"], row["values"]) == ("td3", 2, 12, {"agent.actor_lr": "0.001"})
     assert set(row["success_rate"]) == {"mean", "ci", "iqm", "iqm_ci", "seeds_defined"}
     assert all(summary["wall_s"][stage] > 0 for stage in ("compile", "train", "eval", "report"))
     markdown = (folder / "table1.md").read_text()
-    assert "SMOKE RUN" in markdown and "| td3 (learner.actor_lr=0.001) |" in markdown and "| SR (%) procedural_maze:test | CR (%) procedural_maze:test |" in markdown
+    assert "SMOKE RUN" in markdown and "| td3 (agent.actor_lr=0.001) |" in markdown and "| SR (%) procedural_maze:test | CR (%) procedural_maze:test |" in markdown
     assert "| detour SR (%) | detour timeouts | updates (k) | actor updates (k) |" in markdown and "first 100 goals" in markdown
     assert summary["trained_on"] == [records.device()] and f"trained on {records.device()}." in (folder / "table1.md").read_text()
     with open(folder / "table1.csv") as f:
@@ -92,7 +95,7 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     assert len(cell["curves"]["success_rate"]) == 2 and len(cell["curves"]["env_steps"]) == 1  # seeds x calls
     assert len(cell["traces"]) == 2 and len(cell["traces"][0]["position"]) == cell["traces"][0]["steps"] + 1
     assert cell["updates_per_seed"][0] > 0 and len(cell["curves"]["goals"]) == 2 and len(cell["episodes"]["detour"]) == 12
-    assert cell["config"]["learner"]["actor_lr"] == 0.001 and cell["program"]["cells"] == ids
+    assert cell["config"]["agent"]["actor_lr"] == 0.001 and cell["program"]["cells"] == ids
     (maze_test,) = cell["other_scenes"]["procedural_maze:test"][:1]
     assert maze_test["episodes"] == 12 == maze_test["successes"] + maze_test["collisions"] + maze_test["timeouts"]
     assert maze_test["spl_episodes"] >= 10  # shortest paths in each episode's held-out maze
@@ -107,8 +110,8 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     (folder / "table1.md").unlink()
     with pytest.raises(SystemExit) as exit_info:  # --report: the outputs again from the saved cells, the missing ones named
         sweep.main([a.replace("METHODS=td3", "METHODS=td3,ddpg") for a in args] + ["--report"])
-    assert exit_info.value.code == store.INCOMPLETE and "| td3 (learner.actor_lr=0.003) |" in (folder / "table1.md").read_text()
-    assert ("--report: 2 cells not trained yet: empty-dense-ddpg-learner.actor_lr=0.001, empty-dense-ddpg-learner.actor_lr=0.003"
+    assert exit_info.value.code == store.INCOMPLETE and "| td3 (agent.actor_lr=0.003) |" in (folder / "table1.md").read_text()
+    assert ("--report: 2 cells not trained yet: empty-dense-ddpg-agent.actor_lr=0.001, empty-dense-ddpg-agent.actor_lr=0.003"
             in capsys.readouterr().out)
     assert {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()} == saved
 
@@ -185,15 +188,15 @@ def test_paired_differences_and_exploration_against_a_hand_computation():
 
 
 def test_method_arms_and_reference_rows_are_cells_of_their_own():
-    config, _ = sweep.parse_args(["--quick", "METHODS=td3,td3:learner.policy_delay=1,ddpg:learner.policy_delay=2;learner.tau=0.01,planner",
+    config, _ = sweep.parse_args(["--quick", "METHODS=td3,td3:agent.policy_delay=1,ddpg:agent.policy_delay=2;agent.tau=0.01,planner",
                                   "REWARDS=dense"])
     cells = [program[0] for program in plan.plan(config)]
-    assert [c.id for c in cells] == ["static_maze-dense-td3", "static_maze-dense-td3-learner.policy_delay=1",
-                                     "static_maze-dense-ddpg-learner.policy_delay=2-learner.tau=0.01", "static_maze-dense-planner"]
-    assert [c.config.learner.policy_delay for c in cells[:3]] == [None, 1, 2] and cells[2].config.learner.tau == 0.01
-    assert cells[1].values == (("learner.policy_delay", "1"),) and cells[3].values == ()
+    assert [c.id for c in cells] == ["static_maze-dense-td3", "static_maze-dense-td3-agent.policy_delay=1",
+                                     "static_maze-dense-ddpg-agent.policy_delay=2-agent.tau=0.01", "static_maze-dense-planner"]
+    assert [c.config.agent.policy_delay for c in cells[:3]] == [2, 1, 2] and cells[2].config.agent.tau == 0.01
+    assert cells[1].values == (("agent.policy_delay", "1"),) and cells[3].values == ()
     assert plan.seeds_of(config, cells[3].config, "planner") == [0]  # deterministic: one run
-    for argv, message in [(["METHODS=td3:learner.policy_delay"], "must be name or name:field=value;field=value"),
+    for argv, message in [(["METHODS=td3:agent.policy_delay"], "must be name or name:field=value;field=value"),
                           (["METHODS=dwa:tau=1"], "the reference policies take no fields")]:
         with pytest.raises(Exception, match=message):
             sweep.parse_args(argv)

@@ -29,15 +29,17 @@ from tests.point_env import PointGoal
     "overrides, message",
     [
         ({"num_envs": 0}, "num_envs must be >= 1, got 0"),
-        ({"learner.batch_size": 5000, "learner.buffer_size": 1000}, "batch_size (5000) must not exceed buffer_size (1000)"),
+        ({"agent.batch_size": 5000, "agent.buffer_size": 1000}, "batch_size (5000) must not exceed buffer_size (1000)"),
         ({"learning_rate": 0.1}, "unknown field 'learning_rate' for TrainConfig; valid fields: "),
-        ({"learner.batch_sise": 8}, "unknown field 'learner.batch_sise' for LearnerConfig; valid fields: actor_lr, batch_size"),
+        ({"agent.batch_sise": 8}, "unknown field 'agent.batch_sise' for TD3Config; valid fields: actor_lr, batch_size"),
         ({"num_envs": "many"}, "num_envs must be an integer, got 'many'"),
-        ({"algo": "ppo"}, "algo='ppo' is not valid; choose one of: 'irm_td3', 'icm_td3', 'td3', 'ddpg', 'a3c'"),
+        ({"algo": "ppo"}, "unknown algorithm 'ppo'; choose one of: ddpg, a3c, td3, icm_td3, irm_td3"),
         ({"env_name": "moon"}, "unknown environment 'moon'; choose one of: static_maze, random_boxes, empty"),
         ({"env.max_steps": "soon"}, "max_steps must be an integer, got 'soon'"),
         ({"discount": 1.5}, "discount must be in (0, 1], got 1.5"),
-        ({"environment.max_steps": 3}, "unknown field 'environment' for TrainConfig; valid fields: a3c, algo"),
+        ({"environment.max_steps": 3}, "unknown field 'environment' for TrainConfig; valid fields: agent, algo"),
+        ({"algo": "a3c", "intrinsic.modules": "icm"}, "a3c takes no intrinsic bonus; intrinsic.modules must be empty, got icm"),
+        ({"algo": "a3c", "agent.batch_size": 8}, "unknown field 'agent.batch_size' for A3CConfig"),
     ],
 )
 def test_bad_config_is_one_clear_line(overrides, message):
@@ -53,7 +55,7 @@ def test_command_line_errors_exit_before_compiling(capsys):
         (["--resum"], "unknown flag --resum"),
         (["env.lidar_beams=lots"], "lidar_beams must be an integer, got 'lots'"),
         (["STEP=5"], "unknown option STEP; valid options: ENV, ALGO, SEED, STEPS"),
-        (["learner.batch_sise=5"], "unknown field 'learner.batch_sise' for LearnerConfig"),
+        (["agent.batch_sise=5"], "unknown field 'agent.batch_sise' for TD3Config"),
     ]:
         with pytest.raises(SystemExit) as exit_info:
             train.main(argv)
@@ -65,8 +67,12 @@ def test_command_line_errors_exit_before_compiling(capsys):
 def test_help_lists_fields_with_defaults(capsys):
     train.main(["--help"])
     out = capsys.readouterr().out
-    for text in ("ENV=", "--resume", "num_envs", "4096", "intrinsic.weight", "learner.batch_size", "env.reward_mode", "tensorboard --logdir",
-                 "# transitions per gradient update"):  # each field's comment is its help
+    for text in ("ENV=", "--resume", "num_envs", "4096", "intrinsic.weight", "agent.batch_size", "env.reward_mode", "tensorboard --logdir",
+                 "# transitions per gradient update",  # each field's comment is its help
+                 "agent.* fields of a3c (A3CConfig):", "agent.entropy_coef", "float (traced)"):  # every algorithm's own fields, from the registry
+        assert text in out
+    for name in ("ddpg", "a3c", "td3", "icm_td3", "irm_td3"):
+        assert f"  {name} " in out
         assert text in out
 
 
@@ -81,7 +87,7 @@ def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
     trainer = make_train(make_config("test", **TINY, iterations_per_call=10), PointGoal())
     base = trainer.config.hyper()
     hypers = jax.tree.map(lambda x: jp.stack([x, x, x]), base)
-    hypers = hypers._replace(learner=hypers.learner._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2])))
+    hypers = hypers._replace(agent=hypers.agent._replace(actor_lr=jp.array([1e-3, 1e-3, 1e-2])))
     key0, key1 = jax.random.split(jax.random.PRNGKey(0))
     together, _ = jax.jit(jax.vmap(trainer.train))(jp.stack([key0, key1, key0]), hypers)
     single = jax.jit(trainer.train)
@@ -102,13 +108,13 @@ def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
         ("icm_td3", {}),
         # the bonus's own value head, across episodes, recomputed at replay, its weight decaying
         ("irm_td3", {"intrinsic": dict(value="separate", episodic=False, reward="recomputed", schedule="linear", decay_steps=1000)}),
-        ("a3c", {"a3c.minibatches": 4}),
+        ("a3c", {"agent.minibatches": 4}),
     ],
 )
 def test_every_algorithm_trains(algo, overrides):
     trainer = make_train(make_config("test", **TINY, algo=algo, **overrides))
     state, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(1))
-    steps_per_call = trainer.config.num_envs * trainer.config.iterations_per_call * (trainer.config.a3c.n_steps if algo == "a3c" else 1)
+    steps_per_call = trainer.config.num_envs * trainer.config.iterations_per_call * (trainer.config.agent.n_steps if algo == "a3c" else 1)
     assert int(state.env_steps) == trainer.num_calls * steps_per_call == trainer.num_calls * env_steps_per_call(trainer.config)
     assert float(jp.sum(metrics["count/updates"])) > 0 and float(jp.sum(metrics["count/episodes"])) > 0
     if algo == "a3c":  # one gradient step per slice of the rollout
@@ -122,7 +128,7 @@ def test_every_algorithm_trains(algo, overrides):
 def test_updates_wait_until_the_buffer_holds_a_batch():
     # 16 envs, 3-step transitions: the buffer gets its first 16 at iteration 3 and holds the
     # 64 of a batch at iteration 6, so 50 iterations make 45 updating ones
-    trainer = make_train(make_config("test", **TINY, learner=dict(learning_starts=0, batch_size=64, n_step=3)))
+    trainer = make_train(make_config("test", **TINY, agent=dict(learning_starts=0, batch_size=64, n_step=3)))
     _, metrics = jax.jit(trainer.interval)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
     assert float(metrics["count/update_iterations"]) == 45
 
@@ -130,7 +136,7 @@ def test_updates_wait_until_the_buffer_holds_a_batch():
 # A tiny task: the empty arena with goals 1-2.5 m away and 100-step episodes.
 LEARN = {
     "env_name": "empty", "env": dict(goal_dist_max=2.5, max_steps=100), "total_env_steps": 16_000, "num_envs": 8, "hidden": (128, 128),
-    "learner": dict(updates_per_step=4, batch_size=128, learning_starts=1_000, expl_noise_decay_steps=8_000, n_step=3),
+    "agent": dict(updates_per_step=4, batch_size=128, learning_starts=1_000, expl_noise_decay_steps=8_000, n_step=3),
     "iterations_per_call": 250, "eval.episodes": 200,
 }
 
@@ -200,7 +206,7 @@ def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, t
     assert len((run_dir / "metrics.csv").read_text().strip().splitlines()) == 3  # both calls logged, one not saved
     with pytest.raises(ConfigError, match="pass --resume"):
         run(config, out=tmp_path / "killed", progress=False)
-    resumed = run(config, out=tmp_path / "killed", resume=True, progress=False)
+    resumed = run(config, out=tmp_path / "killed", resume=True, progress=False).summary
 
     full = json.loads((full_dir / "summary.json").read_text())
     assert resumed["env_steps"] == full["env_steps"] == config.total_env_steps
@@ -237,7 +243,7 @@ def test_a_second_identical_run_compiles_nothing(tmp_path):
 
 def test_divergence_names_the_module_and_keeps_the_last_good_checkpoint(tmp_path):
     # updates start in the second call; an absurd critic step size then blows the critic up
-    config = tiny_run_config(**{"learner.critic_lr": 1e38})
+    config = tiny_run_config(**{"agent.critic_lr": 1e38})
     with pytest.raises(TrainingDiverged, match="critic") as error:
         run(config, out=tmp_path, progress=False)
     assert "call 2" in str(error.value)

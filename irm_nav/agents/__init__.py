@@ -1,38 +1,50 @@
-"""Agents by name: `make_agent(config, env, axis_name=None)` builds `config.algo`'s.
+"""Algorithms by name: `ALGORITHMS` (the registry), `get(name)`, `names()`, `register(name,
+algorithm)` and `make_agent(config, env, axis_name=None)`, which builds `config.algo`'s agent.
 
-Every agent has `init(key, hyper) -> state`, `iteration(state) -> (state, metrics)` (one
-vectorised environment step, or `a3c.n_steps` of them, plus its gradient updates),
-`policy(state) -> (obs -> action)`, the deterministic policy used for evaluation,
-`params(state)` (the trained parameters by module), `updates(state)` (gradient steps so
-far), `env_steps_per_iteration`, and
-`per_device(state)`: which leaves of a state each device holds its own of in data-parallel
-training (True; the rest are the same on every device). `axis_name` names the mesh axis of
-that training (`irm_nav.training.distributed`); None builds the one-device agent.
-
-The four off-policy algorithms are one agent (`off_policy.py`, the learner in `td3.py`) with
-different specs: DDPG is one critic, no target smoothing, the actor updated every step
-(Lillicrap et al. 2016); TD3 twin critics, smoothing, the actor and targets every second
-critic update (Fujimoto et al. 2018); ICM+TD3 and IRM+TD3 add ICM, and ICM and REM.
+Each entry is an `Algorithm` (irm_nav/agents/api.py): the agent class, the class of its
+`agent.` config group, a one-line summary, the fields its name starts from, and whether it
+takes the intrinsic bonus. Every command (`make train`, `--help`, the sweep and Table 1,
+evaluate, bench) reads this registry, so an algorithm is its file plus one line below
+(docs/EXTENDING.md). The off-policy algorithms share one agent (`off_policy.py`) around a
+learner: TD3 and DDPG in `td3.py`, SAC in `sac.py`; `a3c.py` is on-policy.
 """
 
 from __future__ import annotations
 
-from irm_nav.agents.a3c import A3CAgent, A3CSpec
-from irm_nav.agents.off_policy import OffPolicyAgent, OffPolicySpec
-from irm_nav.agents.td3 import LearnerSpec
+from irm_nav.agents import a3c, td3
+from irm_nav.agents.api import Agent, AgentConfig, Algorithm
+from irm_nav.typed_config import ConfigError
 
-ALGORITHMS = {
-    "ddpg": OffPolicySpec(LearnerSpec(heads=1, policy_delay=1, target_smoothing=False)),
-    "td3": OffPolicySpec(LearnerSpec()),
-    "icm_td3": OffPolicySpec(LearnerSpec(), use_icm=True),
-    "irm_td3": OffPolicySpec(LearnerSpec(), use_icm=True, use_rem=True),  # the paper's method
-    "a3c": A3CSpec(),
+ALGORITHMS: dict[str, Algorithm] = {
+    "ddpg": td3.DDPG,
+    "a3c": a3c.A3C,
+    "td3": td3.TD3,
+    "icm_td3": td3.ICM_TD3,
+    "irm_td3": td3.IRM_TD3,  # the paper's method
 }
 
 
-def make_agent(config, env, axis_name: str | None = None):
+def names() -> list[str]:
+    """Registered algorithm names, in the paper's Table 1 order, then the later ones."""
+    return list(ALGORITHMS)
+
+
+def get(name: str) -> Algorithm:
+    if name not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {name!r}; choose one of: {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name]
+
+
+def register(name: str, algorithm: Algorithm) -> None:
+    """Adds (or replaces) an algorithm, e.g. one defined outside the package (a test's)."""
+    if not isinstance(algorithm, Algorithm):
+        raise TypeError(f"register({name!r}, ...) takes an Algorithm, got {type(algorithm).__name__}")
+    ALGORITHMS[name] = algorithm
+
+
+def make_agent(config, env, axis_name: str | None = None) -> Agent:
     """The agent of `config.algo` (an `irm_nav.training.config.TrainConfig`) in `env`."""
-    spec = ALGORITHMS[config.algo]
-    if isinstance(spec, A3CSpec):
-        return A3CAgent(spec, config, env, axis_name)
-    return OffPolicyAgent(spec, config, env, axis_name)
+    return get(config.algo).agent(config, env, axis_name)
+
+
+__all__ = ["ALGORITHMS", "Agent", "AgentConfig", "Algorithm", "get", "make_agent", "names", "register"]

@@ -2,12 +2,12 @@
 the vmapped environments. A3C's asynchronous threads were a way to get many environments
 on CPUs; with N environments stepped together the update is the same, without staleness.
 
-One iteration: `a3c.n_steps` steps of all N environments with the Gaussian policy
+One iteration: `agent.n_steps` steps of all N environments with the Gaussian policy
 (tanh-squashed), n-step returns bootstrapped from V (also at timeouts), and
-`a3c.minibatches` Adam steps on policy-gradient + value + entropy losses, each on the
+`agent.minibatches` Adam steps on policy-gradient + value + entropy losses, each on the
 rollout of one slice of the environments (1: one step on the whole rollout, A2C).
 
-`a3c.normalize` (the default) puts the +-100 terminal rewards on a unit scale, as PPO
+`agent.normalize` (the default) puts the +-100 terminal rewards on a unit scale, as PPO
 implementations do: rewards are divided by the running std of each environment's
 discounted return (restarted at episode ends), so returns and values stay near unit size
 under the 0.5 gradient-norm clip, and advantages are standardised over each batch.
@@ -19,22 +19,42 @@ is the gradient of the loss over all environments (equal shares); parameters sta
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from typing import Any
 
 import jax
 import optax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav.agents import collectives
-from irm_nav.agents import losses
-from irm_nav.agents.common import Hyper, RunningMeanStd, adam, episode_metrics, filled
+from irm_nav.agents import collectives, losses
+from irm_nav.agents.api import AgentConfig, Algorithm
+from irm_nav.agents.common import RunningMeanStd, adam, episode_metrics, filled
 from irm_nav.agents.networks import GaussianPolicy, Value
 from irm_nav.envs.wrappers import AutoReset
+from irm_nav.typed_config import Traced, group, require
 
 
-class A3CSpec(NamedTuple):
-    max_grad_norm: float = 0.5
+@group
+class A3CConfig(AgentConfig):
+    """A3C (synchronous: A2C) with n-step returns (`agent.` on the command line)."""
+
+    n_steps: int = 5  # steps of every environment per rollout
+    lr: Traced = 3e-4
+    entropy_coef: Traced = 0.01
+    value_coef: Traced = 0.5
+    normalize: bool = True  # rewards scaled by the running std of the discounted return, advantages standardised per batch
+    minibatches: int = 1  # gradient steps per rollout, each on one of this many slices of it (whole environments)
+    max_grad_norm: float = 0.5  # the global gradient norm is clipped to this
+
+    def env_steps_per_iteration(self, num_envs: int) -> int:
+        return self.n_steps * num_envs
+
+    def check(self) -> None:
+        require(self.n_steps >= 1, f"n_steps must be >= 1, got {self.n_steps}")
+        require(self.minibatches >= 1, f"minibatches must be >= 1, got {self.minibatches}")
+        require(0 < self.lr < math.inf, f"lr must be > 0, got {self.lr}")
+        require(self.max_grad_norm > 0, f"max_grad_norm must be > 0, got {self.max_grad_norm}")
 
 
 @struct.dataclass
@@ -42,31 +62,31 @@ class A3CState:
     env_state: object
     params: dict  # {"policy": ..., "value": ...}
     opt: optax.OptState
-    hyper: Hyper
+    hyper: Any  # TrainConfig.Hyper
     rng: jax.Array
     env_steps: jp.ndarray
     episode_return: jp.ndarray
     episode_intrinsic: jp.ndarray  # stays zero: A3C uses external reward only
-    return_rms: RunningMeanStd  # of the discounted return: the reward scale (a3c.normalize)
+    return_rms: RunningMeanStd  # of the discounted return: the reward scale (agent.normalize)
     discounted_return: jp.ndarray  # (N,) of the running episodes
     updates: jp.ndarray  # int32: gradient steps so far
 
 
 class A3CAgent:
-    def __init__(self, spec: A3CSpec, config, env, axis_name: str | None = None):
-        self.spec, self.config, self.axis_name = spec, config, axis_name
-        self.ac = config.a3c
+    def __init__(self, config, env, axis_name: str | None = None):
+        self.config, self.axis_name = config, axis_name
+        self.ac = config.agent
         self.env = AutoReset(env)
         self.num_envs = config.num_envs // (config.devices if axis_name else 1)  # this device's
-        self.env_steps_per_iteration = config.a3c.n_steps * config.num_envs  # all devices' environments, n steps each
+        self.env_steps_per_iteration = self.ac.env_steps_per_iteration(config.num_envs)  # all devices' environments, n steps each
         self.policy_net = GaussianPolicy(tuple(config.hidden), env.action_size)
         self.value_net = Value(tuple(config.hidden))
         self.obs_size = env.observation_size
 
     def _optimizer(self, lr):
-        return optax.chain(optax.clip_by_global_norm(self.spec.max_grad_norm), adam(lr))
+        return optax.chain(optax.clip_by_global_norm(self.ac.max_grad_norm), adam(lr))
 
-    def init(self, key: jax.Array, hyper: Hyper) -> A3CState:
+    def init(self, key: jax.Array, hyper) -> A3CState:
         k_env, k_policy, k_value, k_next = jax.random.split(key, 4)
         obs = jp.zeros((1, self.obs_size))
         params = {"policy": self.policy_net.init(k_policy, obs), "value": self.value_net.init(k_value, obs)}
@@ -74,7 +94,7 @@ class A3CAgent:
         return A3CState(
             env_state=jax.vmap(self.env.reset)(jax.random.split(collectives.own_key(k_env, self.axis_name), self.num_envs)),
             params=params,
-            opt=self._optimizer(hyper.a3c.lr).init(params),
+            opt=self._optimizer(hyper.agent.lr).init(params),
             hyper=hyper,
             rng=k_next,
             env_steps=jp.zeros((), jp.int32),
@@ -140,9 +160,9 @@ class A3CAgent:
         def gradient_step(carry, batch):
             params, opt = carry
             (loss, parts), grads = jax.value_and_grad(losses.a2c_loss, has_aux=True)(
-                params, self.policy_net.apply, self.value_net.apply, *batch, h.a3c.value_coef, h.a3c.entropy_coef, self.ac.normalize, self.axis_name
+                params, self.policy_net.apply, self.value_net.apply, *batch, h.agent.value_coef, h.agent.entropy_coef, self.ac.normalize, self.axis_name
             )
-            updates, opt = self._optimizer(h.a3c.lr).update(collectives.mean(grads, self.axis_name), opt, params)
+            updates, opt = self._optimizer(h.agent.lr).update(collectives.mean(grads, self.axis_name), opt, params)
             return (optax.apply_updates(params, updates), opt), {**parts, "loss/a3c": loss}
 
         (params, opt), parts = jax.lax.scan(gradient_step, (state.params, state.opt), (slices(obs), slices(u), slices(returns)))
@@ -177,3 +197,6 @@ def scale_rewards(reward, done, rms: RunningMeanStd, discounted_return, gamma, a
     discounted_return, seen = jax.lax.scan(accumulate, discounted_return, (reward, done))
     rms = rms.update(seen, axis_name)
     return reward / jp.sqrt(rms.var + 1e-8), rms, discounted_return
+
+
+A3C = Algorithm(A3CAgent, A3CConfig, "A3C in its synchronous form (A2C) over the vmapped environments, n-step returns")

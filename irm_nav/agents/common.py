@@ -1,5 +1,5 @@
-"""Pieces every agent shares: traced hyperparameters, Adam with a traced learning rate,
-running statistics, the exploration schedule, episode metrics."""
+"""Pieces every agent shares: Adam with a traced learning rate, running statistics, the
+linear schedule, episode metrics."""
 
 from __future__ import annotations
 
@@ -13,44 +13,6 @@ from irm_nav.agents import collectives
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
 
 OBS_CLIP = 5.0  # normalised observations are clipped to +-OBS_CLIP (as RND does)
-
-
-class LearnerHyper(NamedTuple):
-    """The off-policy learner's traced scalars (`LearnerConfig.hyper`)."""
-
-    actor_lr: jp.ndarray
-    critic_lr: jp.ndarray
-    tau: jp.ndarray
-    policy_noise: jp.ndarray
-    noise_clip: jp.ndarray
-    expl_noise_start: jp.ndarray
-    expl_noise_end: jp.ndarray
-
-
-class IntrinsicHyper(NamedTuple):
-    """The bonus's traced scalars (`IntrinsicConfig.hyper`)."""
-
-    weight: jp.ndarray
-    lr: jp.ndarray
-    beta: jp.ndarray  # ICM loss weight of the forward model
-    eta: jp.ndarray  # ICM reward scale
-    gamma: jp.ndarray  # discount of the returns whose running stds scale the bonus
-
-
-class A3CHyper(NamedTuple):
-    lr: jp.ndarray
-    entropy_coef: jp.ndarray
-    value_coef: jp.ndarray
-
-
-class Hyper(NamedTuple):
-    """Continuous hyperparameters, carried as traced scalars so that `jax.vmap` can run
-    several settings in one program. Built from the config by `TrainConfig.hyper`."""
-
-    discount: jp.ndarray
-    learner: LearnerHyper
-    intrinsic: IntrinsicHyper
-    a3c: A3CHyper
 
 
 def adam(lr) -> optax.GradientTransformation:

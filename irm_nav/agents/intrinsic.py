@@ -5,10 +5,10 @@
 - REM (randomness enhanced module, like RND): a fixed random target network and a trained
   predictor on the normalised next observation; reward = their mean squared disagreement.
 - Inputs. Observations are normalised by running mean / std and clipped to [-5, 5]; the
-  modules read the features `IntrinsicSpec.inputs` lists. The observation ends with the
+  modules read the features the agent lists (`inputs`). The observation ends with the
   previous command, which in s' IS the action a: with it, ICM's inverse model reads a off
   s' and its encoder learns nothing about what the robot controls, and REM's novelty
-  becomes novelty of actions. So by default (`intrinsic_inputs=no_command`) both modules
+  becomes novelty of actions. So by default (`intrinsic.inputs=no_command`) both modules
   leave those slots out.
 - Normalisation. Each module's raw reward is divided by the running std of its own
   discounted intrinsic return (as in RND), so the two signals share a unit scale; the
@@ -20,10 +20,10 @@
   average keeps r_hat on one signal's scale, so the weight means the same for `icm_td3`
   and `irm_td3`). The paper does not give its formula in a form we could copy; this is our
   choice, stated here.
-- Scale (`IntrinsicSpec.scale`). With "extrinsic" (the default) the bonus is
+- Scale (`intrinsic.scale`). With "extrinsic" (the default) the bonus is
   r_hat * sigma_ext, sigma_ext the running std of the discounted EXTERNAL return (same
   discount, per environment, restarted at episode ends): the bonus's discounted return then
-  has about sigma_ext's spread, and `intrinsic_weight` w sets the ratio of the two. The
+  has about sigma_ext's spread, and `intrinsic.weight` w sets the ratio of the two. The
   critic learns from r_ext + w * bonus, so w = 0.1 means "a tenth of the task reward's
   scale", whatever the reward's units (+-100 terminals, dense or sparse). With "none" the
   bonus is r_hat itself, about 1 % of the +-100 task reward: the literal r_ext + w * r_int.
@@ -31,7 +31,7 @@
   as before. The agent gives no bonus before `learning_starts` (off_policy.py): the modules
   are untrained then, and the normalisers' first estimates, from a few steps of returns,
   would inflate the first bonuses many times over.
-- Episodic or not (`IntrinsicSpec.episodic`). Episodic: the module returns restart at
+- Episodic or not (`intrinsic.episodic`). Episodic: the module returns restart at
   every episode end, and the agent's targets cut the bonus at terminals like the external
   reward (the paper's "intrinsic rewards stop accumulating at episode end"). Non-episodic
   (RND's choice): the returns run on across episodes, and the agent learns the bonus with
@@ -42,7 +42,8 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+import math
+from typing import Literal, Sequence
 
 import flax.linen as nn
 import jax
@@ -50,10 +51,42 @@ import optax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav.agents import collectives
-from irm_nav.agents import losses
-from irm_nav.agents.common import IntrinsicHyper, RunningMeanStd, adam
+from irm_nav.agents import collectives, losses
+from irm_nav.agents.common import RunningMeanStd, adam
 from irm_nav.agents.networks import MLP
+from irm_nav.typed_config import Traced, group, require
+
+
+@group
+class IntrinsicConfig:
+    """The intrinsic bonus of an off-policy agent (`intrinsic.` on the command line): the
+    critic learns r_ext + w(t) * bonus, the bonus in units of the external return's running std."""
+
+    modules: tuple[Literal["icm", "rem"], ...] = ()  # the modules whose rewards make the bonus (icm_td3: icm; irm_td3: icm,rem); empty: none
+    weight: Traced = 0.1  # w: the bonus's scale as a fraction of the external return's
+    scale: Literal["extrinsic", "none"] = "extrinsic"  # none: the bonus is the normalised r_int itself (~1 % of +-100)
+    schedule: Literal["constant", "linear"] = "constant"  # linear: w decays to 0 over decay_steps
+    decay_steps: int = 0  # env steps (all environments together) of the linear decay
+    episodic: bool = True  # False: intrinsic returns run on across episodes (needs value=separate)
+    value: Literal["shared", "separate"] = "shared"  # separate: a second critic output learns the bonus
+    reward: Literal["stored", "recomputed"] = "stored"  # recomputed: from the current modules at each replay
+    inputs: Literal["no_command", "full"] = "no_command"  # no_command: ICM / REM skip the previous-command slots
+    lr: Traced = 3e-4
+    icm_beta: Traced = 0.2  # ICM loss: (1 - beta) * inverse + beta * forward
+    icm_eta: Traced = 0.01  # ICM reward scale (before normalisation)
+    gamma: Traced = 0.99  # discount of the returns whose running stds scale the bonus; of the intrinsic head
+    hidden: tuple[int, ...] = (256, 256)  # ICM and REM networks
+    features: int = 64  # ICM's encoding and REM's output
+
+    def check(self) -> None:
+        require(len(set(self.modules)) == len(self.modules), f"modules lists a module twice: {self.modules}")
+        require(self.weight >= 0, f"weight must be >= 0, got {self.weight}")
+        require(0 < self.lr < math.inf, f"lr must be > 0, got {self.lr}")
+        require(0 <= self.icm_beta <= 1, f"icm_beta must be in [0, 1], got {self.icm_beta}")
+        require(len(self.hidden) >= 1 and min(self.hidden) >= 1, f"hidden must list positive layer sizes, got {self.hidden}")
+        require(self.schedule == "constant" or self.decay_steps >= 1, f"schedule=linear needs decay_steps >= 1, got {self.decay_steps}")
+        require(self.episodic or self.value == "separate", "episodic=false needs value=separate: a non-episodic bonus needs its own value head")
+
 
 class ICM(nn.Module):
     hidden: Sequence[int]
@@ -70,18 +103,6 @@ class ICM(nn.Module):
         phi_next_pred = self.forward_model(jp.concatenate([phi, action], axis=-1))
         action_pred = jp.tanh(self.inverse_model(jp.concatenate([phi, phi_next], axis=-1)))
         return phi_next, phi_next_pred, action_pred
-
-
-class IntrinsicSpec(NamedTuple):
-    """Static (shape-fixing) part of the intrinsic module's configuration."""
-
-    use_icm: bool
-    use_rem: bool
-    hidden: tuple[int, ...] = (256, 256)
-    features: int = 64
-    inputs: tuple[int, ...] | None = None  # observation features the modules read; None: all
-    episodic: bool = True  # module returns restart at episode ends
-    scale: str = "extrinsic"  # "extrinsic": bonus in units of the external return's std; "none": r_hat
 
 
 @struct.dataclass
@@ -103,16 +124,19 @@ class IntrinsicState:
 class Intrinsic:
     """Builds, rewards and trains the ICM and/or REM of one agent."""
 
-    def __init__(self, config: IntrinsicSpec, obs_size: int, action_size: int, axis_name: str | None = None):
+    def __init__(self, config: IntrinsicConfig, obs_size: int, action_size: int, inputs: tuple[int, ...] | None = None,
+                 axis_name: str | None = None):
+        """`inputs`: the observation features the modules read (None: all)."""
         self.config, self.axis_name = config, axis_name
+        self.use_icm, self.use_rem = "icm" in config.modules, "rem" in config.modules
         self.obs_size, self.action_size = obs_size, action_size
-        self.inputs = None if config.inputs is None else jp.asarray(config.inputs, jp.int32)
-        self.input_size = obs_size if config.inputs is None else len(config.inputs)
-        self.icm = ICM(config.hidden, config.features, action_size)
+        self.inputs = None if inputs is None else jp.asarray(inputs, jp.int32)
+        self.input_size = obs_size if inputs is None else len(inputs)
+        self.icm = ICM(tuple(config.hidden), config.features, action_size)
         # predictor and target share one architecture; only their (random) initial params differ
         self.rem = MLP((*config.hidden, config.features))
 
-    def init(self, key: jax.Array, num_envs: int, hyper: IntrinsicHyper) -> IntrinsicState:
+    def init(self, key: jax.Array, num_envs: int, hyper) -> IntrinsicState:
         k_icm, k_rem, k_target = jax.random.split(key, 3)
         x = jp.zeros((1, self.input_size))
         icm_params = self.icm.init(k_icm, x, jp.zeros((1, self.action_size)), x)
@@ -145,10 +169,10 @@ class Intrinsic:
         x, x_next = self._inputs(state, obs), self._inputs(state, next_obs)
         zero = jp.zeros(obs.shape[:-1])
         icm = rem = zero
-        if self.config.use_icm:
+        if self.use_icm:
             phi_next, phi_next_pred, _ = self.icm.apply(state.icm_params, x, action, x_next)
             icm = eta * 0.5 * jp.sum(jp.square(phi_next_pred - phi_next), axis=-1)
-        if self.config.use_rem:
+        if self.use_rem:
             rem = losses.rem_error(state.rem_params, state.rem_target, self.rem.apply, x_next)
         return icm, rem
 
@@ -163,10 +187,10 @@ class Intrinsic:
         icm_hat, rem_hat = icm / jp.sqrt(state.icm_return_rms.var + 1e-8), rem / jp.sqrt(state.rem_return_rms.var + 1e-8)
         return self.scale(state) * self.combine(icm_hat, rem_hat)
 
-    def collect(self, state: IntrinsicState, obs, action, next_obs, done, reward_ext, hyper: IntrinsicHyper):
+    def collect(self, state: IntrinsicState, obs, action, next_obs, done, reward_ext, hyper):
         """Bonuses (num_envs,) of the transitions just collected (unweighted: the agent applies
-        `intrinsic_weight`); updates the running statistics with them."""
-        icm, rem = self.raw_rewards(state, obs, action, next_obs, hyper.eta)
+        `intrinsic.weight`); updates the running statistics with them."""
+        icm, rem = self.raw_rewards(state, obs, action, next_obs, hyper.icm_eta)
         icm_return = state.icm_return * hyper.gamma + icm
         rem_return = state.rem_return * hyper.gamma + rem
         ext_return = state.ext_return * hyper.gamma + reward_ext
@@ -197,23 +221,23 @@ class Intrinsic:
         return scale * self.combine(icm_hat, rem_hat), state, metrics
 
     def combine(self, icm_hat, rem_hat):
-        if self.config.use_icm and self.config.use_rem:
+        if self.use_icm and self.use_rem:
             return (icm_hat + rem_hat + jp.sqrt(jp.maximum(icm_hat * rem_hat, 0.0))) / 3.0
-        return icm_hat if self.config.use_icm else rem_hat
+        return icm_hat if self.use_icm else rem_hat
 
-    def update(self, state: IntrinsicState, obs, action, next_obs, hyper: IntrinsicHyper):
+    def update(self, state: IntrinsicState, obs, action, next_obs, hyper):
         """One Adam step of each module in use on a replay batch."""
         x, x_next = self._inputs(state, obs), self._inputs(state, next_obs)
         opt = adam(hyper.lr)
         metrics = {}
-        if self.config.use_icm:
+        if self.use_icm:
             (loss, parts), grads = jax.value_and_grad(losses.icm_loss, has_aux=True)(
-                state.icm_params, self.icm.apply, x, action, x_next, hyper.beta
+                state.icm_params, self.icm.apply, x, action, x_next, hyper.icm_beta
             )
             updates, icm_opt = opt.update(collectives.mean(grads, self.axis_name), state.icm_opt)
             state = state.replace(icm_params=optax.apply_updates(state.icm_params, updates), icm_opt=icm_opt)
             metrics.update({"loss/icm": loss, **parts})
-        if self.config.use_rem:
+        if self.use_rem:
             loss, grads = jax.value_and_grad(losses.rem_loss)(state.rem_params, state.rem_target, self.rem.apply, x_next)
             updates, rem_opt = opt.update(collectives.mean(grads, self.axis_name), state.rem_opt)
             state = state.replace(rem_params=optax.apply_updates(state.rem_params, updates), rem_opt=rem_opt)

@@ -183,3 +183,44 @@ def n_step_returns(rewards, terminals, truncations, bootstrap_values, final_valu
 
     _, returns = jax.lax.scan(back, final_value, (rewards, terminals, truncations, bootstrap_values), reverse=True)
     return returns
+
+
+def squashed_sample(mean, log_std, key) -> tuple[jp.ndarray, jp.ndarray]:
+    """a = tanh(u), u ~ N(mean, exp(log_std)), and log pi(a): the Gaussian's log density of u
+    less the tanh's log Jacobian, sum_i log(1 - tanh(u_i)^2), in its stable form
+    2 (log 2 - u - softplus(-2u))."""
+    u = mean + jp.exp(log_std) * jax.random.normal(key, mean.shape)
+    log_jacobian = jp.sum(2.0 * (jp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), axis=-1)
+    return jp.tanh(u), gaussian_log_prob(mean, log_std, u) - log_jacobian
+
+
+def sac_target(actor_apply: Apply, critic_apply: Apply, actor_params, target_critic, next_obs, reward, terminal, discount, alpha,
+               key: jax.Array, output: int | None = None, entropy: bool = True) -> jp.ndarray:
+    """Soft clipped double-Q target: y = r + discount * (1 - terminal) * (min_i Q'_i(s', a') -
+    alpha * log pi(a' | s')), a' drawn from the current policy. `output` picks one output of
+    a critic with several; `entropy=False` leaves the entropy term out (the intrinsic head's
+    value is of the bonus alone)."""
+    next_action, log_prob = squashed_sample(*actor_apply(actor_params, next_obs), key)
+    q_next = jp.min(critic_apply(target_critic, next_obs, next_action), axis=0)
+    if output is not None:
+        q_next = q_next[..., output]
+    soft = q_next - alpha * log_prob if entropy else q_next
+    return reward + discount * (1.0 - terminal) * soft
+
+
+def sac_actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Apply, obs, alpha, key: jax.Array,
+                   intrinsic_weight=None) -> tuple[jp.ndarray, jp.ndarray]:
+    """E[alpha * log pi(a | s) - min_i Q_i(s, a)], a drawn from the policy (reparameterised);
+    with an intrinsic value output, Q = Q_ext + intrinsic_weight * Q_int per head. Also
+    returns log pi of the drawn actions (for the temperature)."""
+    action, log_prob = squashed_sample(*actor_apply(actor_params, obs), key)
+    q = critic_apply(critic_params, obs, action)  # (heads, B) or (heads, B, 2)
+    if intrinsic_weight is not None:
+        q = q[..., 0] + intrinsic_weight * q[..., 1]
+    return jp.mean(alpha * log_prob - jp.min(q, axis=0)), log_prob
+
+
+def temperature_loss(log_alpha, log_prob, target_entropy) -> jp.ndarray:
+    """SAC's temperature objective: -log alpha * E[log pi + target entropy] (log pi held
+    fixed), which raises alpha while the policy's entropy is below the target."""
+    return -log_alpha * jp.mean(jax.lax.stop_gradient(log_prob) + target_entropy)

@@ -84,3 +84,22 @@ class Value(nn.Module):
     @nn.compact
     def __call__(self, obs):
         return MLP((*self.hidden, 1))(obs)[..., 0]
+
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # SAC's range of the policy's log std
+
+
+class SquashedGaussianActor(nn.Module):
+    """obs -> (mean, log_std) of a diagonal Gaussian over pre-tanh actions, the log std
+    state-dependent and squashed into [LOG_STD_MIN, LOG_STD_MAX] (SAC's actor; the action
+    is tanh of a sample, the deterministic action tanh(mean))."""
+
+    hidden: Sequence[int]
+    action_size: int
+
+    @nn.compact
+    def __call__(self, obs):
+        out = MLP((*self.hidden, 2 * self.action_size))(obs)
+        mean, raw = jp.split(out, 2, axis=-1)
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (jp.tanh(raw) + 1.0)
+        return mean, log_std

@@ -1,19 +1,23 @@
-"""Off-policy training iteration shared by ddpg, td3, icm_td3 and irm_td3.
+"""The off-policy agent around a learner (TD3 and DDPG in td3.py, SAC in sac.py): acting,
+the environments, the n-step replay, the intrinsic bonus, the scanned gradient updates.
 
 One iteration, all inside jit:
-  act in all N environments (policy + decaying Gaussian noise; uniform before
-  `learner.learning_starts`) -> step them (auto-reset) -> intrinsic bonuses of the N transitions
+  act in all N environments (the learner's exploration; uniform actions before
+  `agent.learning_starts`) -> step them (auto-reset) -> intrinsic bonuses of the N transitions
   -> fold the last `n_step` steps of each environment into one n-step transition and add
-  the N of them to the replay buffer -> `updates_per_step` gradient updates of TD3 (and of
-  ICM / REM, on single steps) on batches of `batch_size`, sampled at once and scanned.
+  the N of them to the replay buffer -> `updates_per_step` gradient updates of the learner
+  (and of ICM / REM, on single steps) on batches of `batch_size`, sampled at once and scanned.
 
-The bonus in the critic's targets (agents with ICM / REM; `agents/intrinsic.py` defines it):
+The bonus in the critic's targets (with `intrinsic.modules`; `agents/intrinsic.py` defines it):
   weight w(t) = intrinsic.weight, constant or decaying linearly to 0 over
   `intrinsic.decay_steps` env steps (`intrinsic.schedule`), applied when a batch is used;
-  intrinsic.value=shared: one critic learns r_ext + w(t) * bonus (n-step sums, episodic);
-  intrinsic.value=separate: a second critic output learns the bonus (td3.py);
+  intrinsic.value=shared: the critic learns r_ext + w(t) * bonus (n-step sums, episodic);
+  intrinsic.value=separate: a second critic output learns the bonus (the learner's own);
   intrinsic.reward=stored: the bonus as computed at collection; recomputed: from the
   current modules and statistics for each replayed batch (one-step bonuses only).
+
+A learner (the `Learner` protocol below) owns its networks, its exploration and its update;
+this agent owns everything the off-policy algorithms share.
 
 Data-parallel (built with a mesh axis name by `irm_nav.training.distributed`): each of
 `config.devices` devices steps num_envs / devices environments into its own replay shard
@@ -26,47 +30,94 @@ over the devices, so every device reports the same, whole-run figures.
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+import math
+from typing import Any, Callable, Protocol
 
 import jax
 from flax import struct
 from jax import numpy as jp
 
 from irm_nav.agents import collectives
-from irm_nav.agents.common import Hyper, episode_metrics, filled, linear_schedule
-from irm_nav.agents.intrinsic import Intrinsic, IntrinsicSpec, IntrinsicState
-from irm_nav.agents.td3 import TD3, LearnerSpec, LearnerState, TD3Hyper
-from irm_nav.envs.wrappers import AutoReset
+from irm_nav.agents.api import AgentConfig
+from irm_nav.agents.common import episode_metrics, filled, linear_schedule
+from irm_nav.agents.intrinsic import Intrinsic, IntrinsicState
 from irm_nav.agents.replay import Transition, example_transition, make_buffer, n_step
+from irm_nav.envs.wrappers import AutoReset
+from irm_nav.typed_config import Traced, group, require
 
 
-class OffPolicySpec(NamedTuple):
-    learner: LearnerSpec
-    use_icm: bool = False
-    use_rem: bool = False
+@group
+class OffPolicyConfig(AgentConfig):
+    """What every off-policy algorithm shares: replay, update cadence, learning rates, targets."""
+
+    batch_size: int = 4096  # transitions per gradient update
+    updates_per_step: int = 2  # gradient updates per vectorised step (of num_envs transitions)
+    buffer_size: int = 2_000_000  # replay capacity (transitions)
+    learning_starts: int = 200_000  # env steps of uniform random actions before updates start
+    actor_lr: Traced = 3e-4
+    critic_lr: Traced = 3e-4
+    n_step: int = 3  # TD targets over n steps (the paper's TD3 is one-step: the paper preset uses 1)
+    tau: Traced = 0.005  # Polyak rate of the target networks
+    target_every: int = 1  # critic updates per Polyak update of the target networks
+    critic_layernorm: bool = False  # LayerNorm in the critic's hidden layers
+
+    PRESETS = {
+        # under 10 minutes on a 2-core CPU: many cheap updates (one per 4 env steps); docs/TRAINING.md
+        "cpu": dict(batch_size=128, updates_per_step=4, buffer_size=200_000, learning_starts=10_000, actor_lr=1e-3, critic_lr=1e-3),
+        # the Gazebo TD3 code's setting: batch 40, one update per environment step, one-step targets
+        "paper": dict(batch_size=40, updates_per_step=1, buffer_size=1_000_000, learning_starts=10_000, actor_lr=1e-3, critic_lr=1e-3, n_step=1),
+        "test": dict(batch_size=64, updates_per_step=1, buffer_size=10_000, learning_starts=320, actor_lr=1e-3, critic_lr=1e-3),
+    }
+
+    def check(self) -> None:
+        for name in ("batch_size", "updates_per_step", "buffer_size", "n_step", "target_every"):
+            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self.batch_size <= self.buffer_size, f"batch_size ({self.batch_size}) must not exceed buffer_size ({self.buffer_size})")
+        require(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
+        for name in ("actor_lr", "critic_lr"):
+            require(0 < getattr(self, name) < math.inf, f"{name} must be > 0, got {getattr(self, name)}")
+        require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
+
+
+class Learner(Protocol):
+    """What the off-policy agent needs of a learner (TD3Learner, SACLearner)."""
+
+    def __init__(self, config, obs_size: int, action_size: int, intrinsic_head: bool, axis_name: str | None): ...
+
+    def init(self, key: jax.Array, hyper) -> Any: ...
+
+    def exploration(self, key: jax.Array, num_envs: int) -> jp.ndarray:
+        """Per-environment exploration parameters (TD3: each one's noise std), (num_envs,)."""
+
+    def act(self, state, obs, key, hyper, env_steps, exploration) -> tuple[jp.ndarray, dict]:
+        """Exploratory actions for `obs` (num_envs, obs_size), and metrics."""
+
+    def next_exploration(self, exploration, done, key) -> jp.ndarray:
+        """`exploration` after the step, where environments ended their episode (`done`)."""
+
+    def policy(self, state) -> Callable: ...
+
+    def update(self, state, batch: Transition, key, hyper, intrinsic_weight) -> tuple[Any, dict]: ...
+
+    def params(self, state) -> dict: ...
+
+    def updates(self, state) -> jp.ndarray: ...
 
 
 @struct.dataclass
 class OffPolicyState:
     env_state: object  # brax State, batched over environments
-    learner: LearnerState
+    learner: Any
     intrinsic: IntrinsicState | None
     buffer: object  # flashbax buffer state
     window: Transition  # the last n_step single-step transitions of each environment (n, N, ...)
     window_done: jp.ndarray  # (n, N) episode ends in the window
-    hyper: Hyper
+    hyper: Any  # TrainConfig.Hyper
     rng: jax.Array
     env_steps: jp.ndarray  # int32, all environments together
     episode_return: jp.ndarray  # (N,)
     episode_intrinsic: jp.ndarray  # (N,)
-    sigma: jp.ndarray  # (N,) each environment's exploration noise std, with expl_noise_per_env (else unused)
-
-
-def td3_hyper(h: Hyper, intrinsic_weight=None) -> TD3Hyper:
-    """One update's scalars; `intrinsic_weight`: the bonus's weight after its schedule."""
-    weight = h.intrinsic.weight if intrinsic_weight is None else intrinsic_weight
-    l = h.learner
-    return TD3Hyper(l.actor_lr, l.critic_lr, l.tau, l.policy_noise, l.noise_clip, weight, h.intrinsic.gamma)
+    exploration: jp.ndarray  # (N,) each environment's exploration parameter (the learner's)
 
 
 def add_when(buffer, state, items: Transition, valid) -> object:
@@ -82,76 +133,70 @@ def add_when(buffer, state, items: Transition, valid) -> object:
 
 
 class OffPolicyAgent:
-    def __init__(self, spec: OffPolicySpec, config, env, axis_name: str | None = None):
+    """The `Agent` of an off-policy algorithm: `OffPolicyAgent(LearnerClass, config, env)`."""
+
+    def __init__(self, learner_class, config, env, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
-        lc, ic = self.lc, self.ic = config.learner, config.intrinsic
+        ac, ic = self.ac, self.ic = config.agent, config.intrinsic
         self.env = AutoReset(env)
         shards = config.devices if axis_name else 1
-        self.num_envs, self.batch_size = config.num_envs // shards, lc.batch_size // shards  # this device's
-        self.env_steps_per_iteration = config.num_envs  # all devices' environments, one step each
+        self.num_envs, self.batch_size = config.num_envs // shards, ac.batch_size // shards  # this device's
+        self.env_steps_per_iteration = ac.env_steps_per_iteration(config.num_envs)  # all devices' environments, one step each
         obs_size, action_size = env.observation_size, env.action_size
-        uses_intrinsic = spec.use_icm or spec.use_rem
+        uses_intrinsic = bool(ic.modules)
         head = uses_intrinsic and ic.value == "separate"
         self.recompute = uses_intrinsic and ic.reward == "recomputed"
-        learner = spec.learner._replace(intrinsic_head=head, layer_norm=lc.critic_layernorm, atoms=lc.critic_atoms,
-                                        v_min=lc.critic_v_min, v_max=lc.critic_v_max)
-        if lc.policy_delay is not None:  # else the algorithm's own: 2 for the TD3 family, 1 for DDPG
-            learner = learner._replace(policy_delay=lc.policy_delay)
-        self.spec = spec = spec._replace(learner=learner)
-        self.learner = TD3(spec.learner, tuple(config.hidden), obs_size, action_size, axis_name)
+        self.intrinsic_head = head
+        self.learner = learner_class(config, obs_size, action_size, head, axis_name)
         self.intrinsic = None
         if uses_intrinsic:
             # the previous command's slots hold, in s', the action itself (intrinsic.py)
             echo = set(getattr(env, "command_slots", ())) if ic.inputs == "no_command" else set()
             inputs = None if not echo else tuple(i for i in range(obs_size) if i not in echo)
-            self.intrinsic = Intrinsic(
-                IntrinsicSpec(spec.use_icm, spec.use_rem, tuple(ic.hidden), ic.features, inputs, ic.episodic, ic.scale),
-                obs_size,
-                action_size,
-                axis_name,
-            )
-        sample = lc.updates_per_step * self.batch_size
-        self.buffer = make_buffer(lc.buffer_size // shards, sample, min_size=self.batch_size)
+            self.intrinsic = Intrinsic(ic, obs_size, action_size, inputs, axis_name)
+        sample = ac.updates_per_step * self.batch_size
+        self.buffer = make_buffer(ac.buffer_size // shards, sample, min_size=self.batch_size)
         self._example = example_transition(obs_size, action_size, step_fields=head, continued=head and not ic.episodic)
 
-    def intrinsic_weight(self, h: Hyper, env_steps: jp.ndarray) -> jp.ndarray:
+    def intrinsic_weight(self, h, env_steps: jp.ndarray) -> jp.ndarray:
         """w(t): `intrinsic.weight`, constant or decaying linearly to 0 (`intrinsic.schedule`)."""
         w = h.intrinsic.weight
         if self.ic.schedule == "linear":
             return linear_schedule(w, jp.zeros_like(w), env_steps, self.ic.decay_steps)
         return w
 
-    def init(self, key: jax.Array, hyper: Hyper) -> OffPolicyState:
+    def init(self, key: jax.Array, hyper) -> OffPolicyState:
         k_env, k_learner, k_intrinsic, k_next = jax.random.split(key, 4)
-        sigma = jp.zeros(self.num_envs)
-        if self.lc.expl_noise_per_env:
-            k_next, k_sigma = jax.random.split(k_next)
-            sigma = self._draw_sigma(collectives.own_key(k_sigma, self.axis_name))
+        k_next, exploration = self._first_exploration(k_next)
         env_state = jax.vmap(self.env.reset)(jax.random.split(collectives.own_key(k_env, self.axis_name), self.num_envs))
         intrinsic = None
         if self.intrinsic is not None:
             intrinsic = self.intrinsic.init(k_intrinsic, self.num_envs, hyper.intrinsic)
             intrinsic = intrinsic.replace(obs_rms=intrinsic.obs_rms.update(env_state.obs, self.axis_name))
         zeros = jp.zeros(self.num_envs)
-        window = jax.tree.map(lambda x: jp.zeros((self.lc.n_step, self.num_envs, *x.shape), x.dtype), self._example)
+        window = jax.tree.map(lambda x: jp.zeros((self.ac.n_step, self.num_envs, *x.shape), x.dtype), self._example)
         return OffPolicyState(
             env_state=env_state,
-            learner=self.learner.init(k_learner, td3_hyper(hyper)),
+            learner=self.learner.init(k_learner, hyper),
             intrinsic=intrinsic,
             buffer=self.buffer.init(self._example),
             window=window,
-            window_done=jp.zeros((self.lc.n_step, self.num_envs)),
+            window_done=jp.zeros((self.ac.n_step, self.num_envs)),
             hyper=hyper,
             rng=k_next,
             env_steps=jp.zeros((), jp.int32),
             episode_return=zeros,
             episode_intrinsic=zeros,
-            sigma=sigma,
+            exploration=exploration,
         )
 
-    def _draw_sigma(self, key):
-        low, high = self.lc.expl_noise_per_env
-        return jax.random.uniform(key, (self.num_envs,), minval=low, maxval=high)
+    def _first_exploration(self, key):
+        """(the key left, the first exploration parameters): a key is split off only for a
+        learner whose exploration is drawn, so that others keep their random streams."""
+        if not getattr(self.learner, "draws_exploration", False):
+            return key, jp.zeros(self.num_envs)
+        key, k_draw = jax.random.split(key)
+        return key, self.learner.exploration(collectives.own_key(k_draw, self.axis_name), self.num_envs)
 
     def per_device(self, state: OffPolicyState) -> OffPolicyState:
         """True where each device holds its own leaves in data-parallel training: its
@@ -163,40 +208,35 @@ class OffPolicyAgent:
             window_done=True,
             episode_return=True,
             episode_intrinsic=True,
-            sigma=True,
+            exploration=True,
         )
         if state.intrinsic is not None:
             local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True, ext_return=True))
         return local
 
     def policy(self, state: OffPolicyState):
-        """The deterministic policy (no exploration noise), for evaluation: obs -> action."""
-        params = state.learner.actor
-        return lambda obs: self.learner.actor.apply(params, obs)
+        """The deterministic policy (no exploration), for evaluation: obs -> action."""
+        return self.learner.policy(state.learner)
 
     def updates(self, state: OffPolicyState) -> jp.ndarray:
         """Gradient updates (of the critic) so far."""
-        return state.learner.critic_updates
+        return self.learner.updates(state.learner)
 
     def params(self, state: OffPolicyState) -> dict:
         """The trained parameters by module, for the divergence check."""
-        out = {"actor": state.learner.actor, "critic": state.learner.critic}
+        out = self.learner.params(state.learner)
         if state.intrinsic is not None:
             out.update(ICM=state.intrinsic.icm_params, REM=state.intrinsic.rem_params)
         return out
 
     def iteration(self, state: OffPolicyState) -> tuple[OffPolicyState, dict]:
-        cfg, lc, h = self.config, self.lc, state.hyper
+        cfg, ac, h = self.config, self.ac, state.hyper
         rng, *keys = jax.random.split(state.rng, 5)
         k_noise, k_random, k_sample, k_update = (collectives.own_key(k, self.axis_name) for k in keys)
         obs = state.env_state.obs
-        if lc.expl_noise_per_env:  # FastTD3's: a std per environment, drawn again when its episode ends
-            sigma = state.sigma[:, None]
-        else:
-            sigma = linear_schedule(h.learner.expl_noise_start, h.learner.expl_noise_end, state.env_steps, lc.expl_noise_decay_steps)
-        noisy = jp.clip(self.learner.act(state.learner, obs) + sigma * jax.random.normal(k_noise, (self.num_envs, 2)), -1.0, 1.0)
+        explored, act_metrics = self.learner.act(state.learner, obs, k_noise, h, state.env_steps, state.exploration)
         uniform = jax.random.uniform(k_random, (self.num_envs, 2), minval=-1.0, maxval=1.0)
-        action = jp.where(state.env_steps < lc.learning_starts, uniform, noisy)
+        action = jp.where(state.env_steps < ac.learning_starts, uniform, explored)
 
         env_state = jax.vmap(self.env.step)(state.env_state, action)
         next_obs, done = env_state.info["last_obs"], env_state.done
@@ -208,7 +248,7 @@ class OffPolicyAgent:
             bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, h.intrinsic)
             # no bonus before learning starts: the modules are untrained, and the normalisers,
             # whose first estimates come from a few steps of returns, warm up meanwhile
-            bonus = jp.where(state.env_steps >= lc.learning_starts, bonus, 0.0)
+            bonus = jp.where(state.env_steps >= ac.learning_starts, bonus, 0.0)
             weight = self.intrinsic_weight(h, state.env_steps)
             weighted = weight * bonus
             metrics["intrinsic/weight"] = weight
@@ -223,10 +263,10 @@ class OffPolicyAgent:
         window = jax.tree.map(push, state.window, single)
         window_done = push(state.window_done, done)
         env_steps = state.env_steps + cfg.num_envs  # all devices' environments
-        buffer = add_when(self.buffer, state.buffer, n_step(window, window_done, h.discount), env_steps >= lc.n_step * cfg.num_envs)
+        buffer = add_when(self.buffer, state.buffer, n_step(window, window_done, h.discount), env_steps >= ac.n_step * cfg.num_envs)
 
         learner, intrinsic, update_metrics = jax.lax.cond(
-            (env_steps >= lc.learning_starts) & collectives.every(self.buffer.can_sample(buffer), self.axis_name),  # holds a batch
+            (env_steps >= ac.learning_starts) & collectives.every(self.buffer.can_sample(buffer), self.axis_name),  # holds a batch
             lambda: self._updates(state.learner, intrinsic, buffer, h, env_steps, k_sample, k_update),
             lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h, env_steps)),
         )
@@ -237,7 +277,7 @@ class OffPolicyAgent:
             **collectives.mean(metrics, self.axis_name),
             **collectives.total(episode, self.axis_name),
             **update_metrics,
-            "explore/sigma": jp.mean(sigma),
+            **act_metrics,
         }
         new_state = state.replace(
             env_state=env_state,
@@ -250,13 +290,13 @@ class OffPolicyAgent:
             env_steps=env_steps,
             episode_return=episode_return,
             episode_intrinsic=episode_intrinsic,
-            sigma=jp.where(done > 0, self._draw_sigma(jax.random.fold_in(k_noise, 1)), state.sigma) if lc.expl_noise_per_env else state.sigma,
+            exploration=self.learner.next_exploration(state.exploration, done, jax.random.fold_in(k_noise, 1)),
         )
         return new_state, metrics
 
-    def _updates(self, learner, intrinsic, buffer, h: Hyper, env_steps, k_sample, k_update):
+    def _updates(self, learner, intrinsic, buffer, h, env_steps, k_sample, k_update):
         """`updates_per_step` updates on batches sampled together and scanned over."""
-        updates = self.lc.updates_per_step
+        updates = self.ac.updates_per_step
         sample = self.buffer.sample(buffer, k_sample).experience
         batches = jax.tree.map(lambda x: x.reshape(updates, self.batch_size, *x.shape[1:]), sample)
         weight = self.intrinsic_weight(h, env_steps)
@@ -264,7 +304,7 @@ class OffPolicyAgent:
         def one(carry, inputs):
             learner, intrinsic = carry
             batch, key = inputs
-            learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, td3_hyper(h, weight))
+            learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, h, weight)
             if self.intrinsic is not None:
                 intrinsic, more = self.intrinsic.update(intrinsic, batch.obs, batch.action, batch.step_obs, h.intrinsic)
                 metrics = {**metrics, **more}
@@ -277,16 +317,16 @@ class OffPolicyAgent:
         metrics["count/update_iterations"] = jp.ones(())
         return learner, intrinsic, metrics
 
-    def critic_batch(self, batch: Transition, intrinsic, h: Hyper, weight) -> Transition:
+    def critic_batch(self, batch: Transition, intrinsic, h, weight) -> Transition:
         """The batch as the critic learns from it: the bonus folded into the reward with its
         weight (shared value), or the one-step bonus for the intrinsic head; recomputed from
         the current modules where asked (one step: obs -> step_obs)."""
         if self.intrinsic is None:
             return batch
         if self.recompute:
-            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs, h.intrinsic.eta)
+            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs, h.intrinsic.icm_eta)
             batch = batch._replace(intrinsic=now, step_intrinsic=None if batch.step_intrinsic is None else now)
-        if self.spec.learner.intrinsic_head:
+        if self.intrinsic_head:
             return batch
         return batch._replace(reward=batch.reward + weight * batch.intrinsic)
 

@@ -1,18 +1,30 @@
-"""TD3 learner (Fujimoto et al. 2018): twin critics, clipped double-Q, target policy
-smoothing, delayed actor and target updates. With one critic head, no smoothing and no
-delay the same learner is DDPG (see ddpg.py).
+"""TD3 (Fujimoto et al. 2018) and DDPG (Lillicrap et al. 2016): one learner, two settings.
 
-With `atoms` > 0 the critics are distributional (C51, as FastTD3's): each head gives the
-logits of a distribution over fixed atoms, learns by cross-entropy to the clipped-double-Q
+TD3: twin critics, clipped double-Q, target policy smoothing, the actor updated every second
+critic update. DDPG is the same learner with one critic, no smoothing and the actor and
+targets updated after every critic update (`DDPG.defaults`). The registry entries ICM_TD3
+and IRM_TD3 are TD3 with the intrinsic bonus of ICM, and of ICM and REM (the paper's).
+
+Exploration: the deterministic action plus Gaussian noise whose std decays linearly from
+`agent.expl_noise_start` to `expl_noise_end` over `expl_noise_decay_steps`, or, with
+`expl_noise_per_env` (FastTD3's), each environment's own std drawn per episode.
+
+Targets move by Polyak averaging (`agent.tau`) every `agent.target_every` critic updates,
+whatever the actor's delay (`agent.policy_delay`): the two rates are separate fields so that
+a comparison of actor update counts holds the targets fixed.
+
+With `critic_atoms` > 0 the critics are distributional (C51, as FastTD3's): each head gives
+the logits of a distribution over fixed atoms, learns by cross-entropy to the clipped-double-Q
 target distribution projected onto the atoms (losses.c51_target), and the actor ascends
 the first head's expectation.
 
-With `intrinsic_head` each critic has a second output, the value of the intrinsic bonus
-alone (RND's two value heads, in TD3's terms): it learns one-step targets on the first
-step of each replayed transition, r_int + intrinsic_gamma * (1 - terminal_int) *
-min_i Q'_i,int, where a non-episodic bonus never cuts (and bootstraps from the next
-episode's first observation after an end), and the actor ascends Q_ext + w * Q_int. The
-external output learns the external reward alone, with the usual n-step targets.
+With an intrinsic head (`intrinsic.value=separate`) each critic has a second output, the
+value of the intrinsic bonus alone (RND's two value heads, in TD3's terms): it learns
+one-step targets on the first step of each replayed transition, r_int + intrinsic.gamma *
+(1 - terminal_int) * min_i Q'_i,int, where a non-episodic bonus never cuts (and bootstraps
+from the next episode's first observation after an end), and the actor ascends
+Q_ext + w * Q_int. The external output learns the external reward alone, with the usual
+n-step targets.
 
 `update` is a pure (state, batch) -> (state, metrics) function. Built with a mesh axis name
 (data-parallel training), it averages its gradients over the devices, so every device
@@ -21,43 +33,53 @@ applies the gradient of the whole batch and the parameters stay equal everywhere
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import functools
 
 import jax
 import optax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav.agents import collectives
-from irm_nav.agents import losses
-from irm_nav.agents.common import adam
+from irm_nav.agents import collectives, losses
+from irm_nav.agents.api import Algorithm
+from irm_nav.agents.common import adam, linear_schedule
 from irm_nav.agents.networks import Actor, Critic
+from irm_nav.agents.off_policy import OffPolicyAgent, OffPolicyConfig
 from irm_nav.agents.replay import Transition
+from irm_nav.typed_config import Traced, group, require, require_range
 
 
-class LearnerSpec(NamedTuple):
-    """Static choices that distinguish TD3 from DDPG."""
+@group
+class TD3Config(OffPolicyConfig):
+    """TD3's and DDPG's fields (`agent.` on the command line), beside the off-policy ones."""
 
-    heads: int = 2  # critics; min over them in the target
-    policy_delay: int = 2  # critic updates per actor / target update
+    heads: int = 2  # critics; the target takes the min over them
+    policy_delay: int = 2  # critic updates per actor update
+    target_every: int = 2  # critic updates per Polyak update of the targets
     target_smoothing: bool = True  # noise on the target action
-    intrinsic_head: bool = False  # a second critic output for the intrinsic bonus (see above)
-    layer_norm: bool = False  # LayerNorm in the critic's hidden layers
-    atoms: int = 0  # > 0: a distributional (C51) critic of this many atoms on [v_min, v_max]
-    v_min: float = -150.0
-    v_max: float = 150.0
+    policy_noise: Traced = 0.2  # target policy smoothing's std
+    noise_clip: Traced = 0.5
+    expl_noise_start: Traced = 1.0  # Gaussian exploration noise std, decaying linearly ...
+    expl_noise_end: Traced = 0.1
+    expl_noise_decay_steps: int = 20_000_000  # ... over this many env steps
+    expl_noise_per_env: tuple[float, ...] = ()  # (low, high): each environment's own std, drawn per episode, instead of the decay
+    critic_atoms: int = 0  # > 0: a distributional (C51) critic with this many atoms on [critic_v_min, critic_v_max]
+    critic_v_min: float = -150.0
+    critic_v_max: float = 150.0
 
+    PRESETS = {
+        "cpu": {**OffPolicyConfig.PRESETS["cpu"], "expl_noise_decay_steps": 300_000},
+        "paper": {**OffPolicyConfig.PRESETS["paper"], "expl_noise_decay_steps": 500_000},
+        "test": {**OffPolicyConfig.PRESETS["test"], "expl_noise_decay_steps": 3_000},
+    }
 
-class TD3Hyper(NamedTuple):
-    """Traced scalars of one update (can be vmapped over)."""
-
-    actor_lr: jp.ndarray
-    critic_lr: jp.ndarray
-    tau: jp.ndarray
-    policy_noise: jp.ndarray
-    noise_clip: jp.ndarray
-    intrinsic_weight: jp.ndarray  # the bonus's weight now (after its schedule); intrinsic head only
-    intrinsic_gamma: jp.ndarray  # discount of the intrinsic head's targets
+    def check(self) -> None:
+        super().check()
+        for name in ("heads", "policy_delay"):
+            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require_range("expl_noise_per_env", self.expl_noise_per_env, 0.0, optional=True)
+        require(self.critic_atoms == 0 or self.critic_atoms >= 2, f"critic_atoms must be 0 (a scalar critic) or >= 2, got {self.critic_atoms}")
+        require(self.critic_v_min < self.critic_v_max, f"critic_v_min ({self.critic_v_min}) must be < critic_v_max ({self.critic_v_max})")
 
 
 @struct.dataclass
@@ -71,16 +93,21 @@ class LearnerState:
     critic_updates: jp.ndarray  # int32
 
 
-class TD3:
-    def __init__(self, spec: LearnerSpec, hidden: tuple[int, ...], obs_size: int, action_size: int, axis_name: str | None = None):
-        self.spec, self.axis_name = spec, axis_name
-        self.actor = Actor(hidden, action_size)
-        outputs = spec.atoms if spec.atoms else 2 if spec.intrinsic_head else 1
-        self.critic = Critic(hidden, spec.heads, outputs=outputs, layer_norm=spec.layer_norm)
-        self.support = jp.linspace(spec.v_min, spec.v_max, spec.atoms) if spec.atoms else None
+class TD3Learner:
+    """The learner of TD3 and DDPG (the off-policy agent's `Learner`)."""
+
+    def __init__(self, config, obs_size: int, action_size: int, intrinsic_head: bool = False, axis_name: str | None = None):
+        self.c, self.axis_name = config.agent, axis_name
+        self.intrinsic_head = intrinsic_head
+        self.draws_exploration = bool(self.c.expl_noise_per_env)
+        self.actor = Actor(tuple(config.hidden), action_size)
+        outputs = self.c.critic_atoms if self.c.critic_atoms else 2 if intrinsic_head else 1
+        self.critic = Critic(tuple(config.hidden), self.c.heads, outputs=outputs, layer_norm=self.c.critic_layernorm)
+        self.support = jp.linspace(self.c.critic_v_min, self.c.critic_v_max, self.c.critic_atoms) if self.c.critic_atoms else None
         self.obs_size, self.action_size = obs_size, action_size
 
-    def init(self, key: jax.Array, hyper: TD3Hyper) -> LearnerState:
+    def init(self, key: jax.Array, hyper) -> LearnerState:
+        hyper = hyper.agent
         k_actor, k_critic = jax.random.split(key)
         obs, action = jp.zeros((1, self.obs_size)), jp.zeros((1, self.action_size))
         actor = self.actor.init(k_actor, obs)
@@ -95,16 +122,48 @@ class TD3:
             critic_updates=jp.zeros((), jp.int32),
         )
 
-    def act(self, state: LearnerState, obs: jp.ndarray) -> jp.ndarray:
-        return self.actor.apply(state.actor, obs)
+    def policy(self, state: LearnerState):
+        """obs -> the deterministic action."""
+        params = state.actor
+        return lambda obs: self.actor.apply(params, obs)
 
-    def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper: TD3Hyper):
+    def params(self, state: LearnerState) -> dict:
+        return {"actor": state.actor, "critic": state.critic}
+
+    def updates(self, state: LearnerState) -> jp.ndarray:
+        return state.critic_updates
+
+    def exploration(self, key: jax.Array, num_envs: int) -> jp.ndarray:
+        """Each environment's noise std, drawn from `expl_noise_per_env`."""
+        low, high = self.c.expl_noise_per_env
+        return jax.random.uniform(key, (num_envs,), minval=low, maxval=high)
+
+    def next_exploration(self, exploration, done, key) -> jp.ndarray:
+        """A new std where an episode ended (with `expl_noise_per_env`; else unchanged)."""
+        if not self.draws_exploration:
+            return exploration
+        return jp.where(done > 0, self.exploration(key, exploration.shape[0]), exploration)
+
+    def act(self, state: LearnerState, obs, key, hyper, env_steps, exploration):
+        """The deterministic action plus Gaussian noise, clipped to [-1, 1]."""
+        h = hyper.agent
+        if self.draws_exploration:
+            sigma = exploration[:, None]
+        else:
+            sigma = linear_schedule(h.expl_noise_start, h.expl_noise_end, env_steps, self.c.expl_noise_decay_steps)
+        noisy = jp.clip(self.actor.apply(state.actor, obs) + sigma * jax.random.normal(key, (obs.shape[0], self.action_size)), -1.0, 1.0)
+        return noisy, {"explore/sigma": jp.mean(sigma)}
+
+    def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper, intrinsic_weight=None):
         """One critic step on `batch`, whose `reward` is what the (external) value learns;
-        every `policy_delay`-th call also an actor step and Polyak targets. With the
-        intrinsic head, `batch.step_intrinsic`, `step_terminal` and the bootstrap observation
-        (`continued_obs`, else `step_obs`) give its one-step targets."""
-        smoothing = hyper.policy_noise if self.spec.target_smoothing else jp.zeros_like(hyper.policy_noise)
-        k_ext, k_int = jax.random.split(key) if self.spec.intrinsic_head else (key, None)
+        every `policy_delay`-th call also an actor step, every `target_every`-th call a
+        Polyak step of the targets. With the intrinsic head, `batch.step_intrinsic`,
+        `step_terminal` and the bootstrap observation (`continued_obs`, else `step_obs`)
+        give its one-step targets, discounted by `intrinsic.gamma`."""
+        intrinsic_gamma = hyper.intrinsic.gamma
+        hyper = hyper.agent
+        smoothing = hyper.policy_noise if self.c.target_smoothing else jp.zeros_like(hyper.policy_noise)
+        k_ext, k_int = jax.random.split(key) if self.intrinsic_head else (key, None)
         target = lambda next_obs, reward, terminal, discount, k, output=None: losses.td3_target(
             self.actor.apply, self.critic.apply, state.target_actor, state.target_critic,
             next_obs, reward, terminal, discount, smoothing, hyper.noise_clip, k, output,
@@ -117,14 +176,14 @@ class TD3:
                 batch.reward, batch.terminal, batch.discount, smoothing, hyper.noise_clip, k_ext, self.support,
             )  # fmt: skip
             critic_loss_fn = losses.c51_critic_loss
-        elif self.spec.intrinsic_head:
+        elif self.intrinsic_head:
             int_next = batch.step_obs if batch.continued_obs is None else batch.continued_obs
             int_terminal = batch.step_terminal if batch.continued_obs is None else jp.zeros_like(batch.step_terminal)
             y = jp.stack([
                 target(batch.next_obs, batch.reward, batch.terminal, batch.discount, k_ext, 0),
-                target(int_next, batch.step_intrinsic, int_terminal, hyper.intrinsic_gamma, k_int, 1),
+                target(int_next, batch.step_intrinsic, int_terminal, intrinsic_gamma, k_int, 1),
             ], axis=-1)  # fmt: skip
-            weight = hyper.intrinsic_weight
+            weight = intrinsic_weight
         else:
             y = target(batch.next_obs, batch.reward, batch.terminal, batch.discount, k_ext)
         (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
@@ -135,21 +194,22 @@ class TD3:
         critic = optax.apply_updates(state.critic, updates)
         critic_updates = state.critic_updates + 1
 
-        def actor_and_targets(_):
+        def actor_step(_):
             actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor.apply, critic, self.critic.apply, batch.obs, weight, self.support)
             grads = collectives.mean(grads, self.axis_name)
             updates, actor_opt = adam(hyper.actor_lr).update(grads, state.actor_opt)
-            actor = optax.apply_updates(state.actor, updates)
-            targets = (losses.polyak(state.target_actor, actor, hyper.tau), losses.polyak(state.target_critic, critic, hyper.tau))
-            return actor, actor_opt, *targets, actor_loss
+            return optax.apply_updates(state.actor, updates), actor_opt, actor_loss
 
-        def keep(_):
-            return state.actor, state.actor_opt, state.target_actor, state.target_critic, jp.zeros(())
-
-        delayed = critic_updates % self.spec.policy_delay == 0
-        actor, actor_opt, target_actor, target_critic, actor_loss = jax.lax.cond(delayed, actor_and_targets, keep, None)
+        delayed = critic_updates % self.c.policy_delay == 0
+        actor, actor_opt, actor_loss = jax.lax.cond(delayed, actor_step, lambda _: (state.actor, state.actor_opt, jp.zeros(())), None)
+        target_actor, target_critic = jax.lax.cond(
+            critic_updates % self.c.target_every == 0,
+            lambda _: (losses.polyak(state.target_actor, actor, hyper.tau), losses.polyak(state.target_critic, critic, hyper.tau)),
+            lambda _: (state.target_actor, state.target_critic),
+            None,
+        )
         new_state = LearnerState(actor, critic, target_actor, target_critic, actor_opt, critic_opt, critic_updates)
-        external = (lambda x: x[..., 0]) if self.spec.intrinsic_head else (lambda x: x)
+        external = (lambda x: x[..., 0]) if self.intrinsic_head else (lambda x: x)
         if self.support is not None:  # expectations of the logits' and the target's distributions
             q = jp.sum(jax.nn.softmax(q, axis=-1) * self.support, axis=-1)
             y = jp.sum(y * self.support, axis=-1)
@@ -160,6 +220,14 @@ class TD3:
             "q/mean": jp.mean(external(q[0])),
             "q/target": jp.mean(external(y)),
         }
-        if self.spec.intrinsic_head:
+        if self.intrinsic_head:
             metrics.update({"q/intrinsic": jp.mean(q[0][..., 1]), "q/intrinsic_target": jp.mean(y[..., 1])})
         return new_state, metrics
+
+
+_agent = functools.partial(OffPolicyAgent, TD3Learner)
+TD3 = Algorithm(_agent, TD3Config, "twin critics, clipped double-Q, target smoothing, the actor every second critic update (Fujimoto et al. 2018)", intrinsic=True)
+DDPG = Algorithm(_agent, TD3Config, "one critic, no target smoothing, the actor and targets after every critic update (Lillicrap et al. 2016)",
+                 defaults={"agent.heads": 1, "agent.policy_delay": 1, "agent.target_every": 1, "agent.target_smoothing": False}, intrinsic=True)
+ICM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the ICM bonus", defaults={"intrinsic.modules": ("icm",)}, intrinsic=True)
+IRM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the IRM bonus (ICM and REM): the paper's method", defaults={"intrinsic.modules": ("icm", "rem")}, intrinsic=True)

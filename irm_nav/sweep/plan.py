@@ -1,12 +1,14 @@
 """The sweep's grid: which cells, grouped into which programs, each with its checked config.
 
 A cell is one method x scene x reward mode x list values, with all its seeds. The seeds of
-a cell, and cells that differ only in traced fields (`irm_nav.training.config.traced_fields`:
+a cell, and cells that differ only in traced fields (`Traced` fields, irm_nav/typed_config.py:
 learning rates, discount, tau, noises, intrinsic weights), train in ONE compiled program
 (`jax.vmap` over runs). Methods, scenes, reward modes and shape-changing fields are
 separate programs. A METHODS entry `method:field=value;field=value` is an arm of a method
-with fields of its own (td3:policy_delay=1); planner, dwa and random are reference rows
-(irm_nav.evaluation.baselines) with nothing to train.
+with fields of its own (td3:agent.policy_delay=1); planner, dwa and random are reference rows
+(irm_nav.evaluation.baselines) with nothing to train. The methods are the algorithms of the
+registry (irm_nav.agents); a field set for the whole sweep applies to the methods that have
+it (`agent.batch_size` to the off-policy ones), and a field no method has is an error.
 """
 
 from __future__ import annotations
@@ -19,18 +21,17 @@ from typing import NamedTuple
 
 import jax
 
-from irm_nav import envs
+from irm_nav import agents, envs
 from irm_nav.evaluation import baselines
-from irm_nav.typed_config import require
-from irm_nav.training.config import Algo, TrainConfig, make_config, traced_fields
+from irm_nav.typed_config import ConfigError, require, traced_fields
+from irm_nav.training.config import TrainConfig, make_config
 
-METHODS = ("ddpg", "a3c", "td3", "icm_td3", "irm_td3")
-Method = typing.Literal[Algo, "planner", "dwa", "random"]  # the learners and the reference policies
 RewardMode = typing.get_type_hints(envs.NavConfig)["reward_mode"]  # the env's choices
-# The GPU sweep's runs (docs/SWEEP.md, sizing): 1,024 environments per seed, 12M env steps.
+# The GPU sweep's runs (docs/SWEEP.md, sizing): 1,024 environments per seed, 12M env steps;
+# the agent fields apply to the algorithms that have them.
 GPU_SIZING = {
     "num_envs": 1024, "total_env_steps": 12_000_000,
-    "learner.batch_size": 1024, "learner.buffer_size": 1_000_000, "learner.learning_starts": 100_000, "learner.expl_noise_decay_steps": 6_000_000,
+    "agent.batch_size": 1024, "agent.buffer_size": 1_000_000, "agent.learning_starts": 100_000, "agent.expl_noise_decay_steps": 6_000_000,
 }
 # --quick: the test preset's networks and 4 calls of 50 iterations of 16 envs.
 QUICK_SIZING = {"total_env_steps": 3_200, "eval.episodes": 100}
@@ -39,10 +40,19 @@ QUICK = dict(name="quick", seeds=2, reward_modes=("dense",), bootstrap_reps=2_00
 OWNED = {"algo": "METHODS", "env_name": "SCENES", "env.reward_mode": "REWARDS", "devices": "DEVICES and PARALLEL=envs"}
 
 
+def default_methods() -> tuple[str, ...]:
+    """Every registered algorithm, in the registry's order (the paper's Table 1 first)."""
+    return tuple(agents.names())
+
+
+def method_choices() -> tuple[str, ...]:
+    return (*agents.names(), *baselines.NAMES)
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
     name: str = "table1"  # results go to <out>/<name>/
-    methods: tuple[str, ...] = METHODS  # in the paper's Table 1 order; method:field=value;... an arm; planner, dwa, random: reference rows
+    methods: tuple[str, ...] = dataclasses.field(default_factory=default_methods)  # the registry's algorithms; method:field=value;... an arm; planner, dwa, random: reference rows
     seeds: int = 5  # seeds seed, seed + 1, ... (the `seed` training field, 0 unless set)
     scenes: tuple[str, ...] = ("static_maze",)
     reward_modes: tuple[RewardMode, ...] = ("dense", "sparse")
@@ -78,7 +88,7 @@ class SweepConfig:
         require(self.budget_s >= 0, f"budget_s must be >= 0, got {self.budget_s}")
         require(self.devices >= 0, f"devices must be >= 0 (0: all of this host's), got {self.devices}")
         method, _, values = self.pair_with.partition(":")
-        algos = typing.get_args(Algo)
+        algos = agents.names()
         require(method in algos, f"PAIR_WITH={self.pair_with!r}: unknown method {method!r}; choose one of: {', '.join(algos)}")
         require(all("=" in item for item in values.split(",")) if values else True, f"PAIR_WITH={self.pair_with!r} must be method or method:field=value,...")
         for item in self.train_fields:
@@ -95,7 +105,7 @@ class SweepConfig:
 def parse_method(spec: str) -> tuple[str, dict[str, str]]:
     """(method, its own fields) of a METHODS entry: `name` or `name:field=value;field=value`."""
     name, _, fields = spec.partition(":")
-    choices = typing.get_args(Method)
+    choices = method_choices()
     require(name in choices, f"methods={name!r} is not valid; choose one of: {', '.join(map(repr, choices))}")
     items = [item for item in fields.split(";") if item] if fields else []
     require(all("=" in item for item in items), f"method {spec!r} must be name or name:field=value;field=value")
@@ -122,21 +132,23 @@ def plan(sweep: SweepConfig) -> list[list[Cell]]:
             axes[field] = value.split("|")
         else:
             fixed[field] = value
-    traced = traced_fields()
-    static_axes = {k: v for k, v in axes.items() if k not in traced}
-    hyper_axes = {k: v for k, v in axes.items() if k in traced}
+    _check_fields_apply(sweep, {**fixed, **axes})
     programs = []
     for scene, reward_mode, spec in itertools.product(sweep.scenes, sweep.reward_modes, sweep.methods):
         method, own = parse_method(spec)
         if method in baselines.NAMES:  # nothing to train: one cell, tested with the sweep's settings
-            config = _train_config(sweep, "td3", scene, reward_mode, fixed)
+            config = _train_config(sweep, "td3", scene, reward_mode, fixed, {})
             programs.append([Cell(f"{scene}-{reward_mode}-{method}", method, scene, reward_mode, (), config)])
             continue
+        mine = _applicable(method, axes)
+        traced = traced_fields(make_config("test", algo=method))
+        static_axes = {k: v for k, v in mine.items() if k not in traced}
+        hyper_axes = {k: v for k, v in mine.items() if k in traced}
         for static in _combinations(static_axes):
             program = []
             for hyper in _combinations(hyper_axes):
                 values = tuple(own.items()) + static + hyper
-                config = _train_config(sweep, method, scene, reward_mode, {**fixed, **dict(values)})
+                config = _train_config(sweep, method, scene, reward_mode, {**fixed, **dict(static + hyper)}, own)
                 stem = "-".join([scene, reward_mode, method, *(f"{k}={v}" for k, v in values)])
                 program.append(Cell(re.sub(r"[^\w.=-]", "_", stem), method, scene, reward_mode, values, config))
             programs.append(program)
@@ -147,11 +159,37 @@ def _combinations(axes: dict) -> list[tuple[tuple[str, str], ...]]:
     return [tuple(zip(axes, combo)) for combo in itertools.product(*axes.values())]
 
 
-def _train_config(sweep: SweepConfig, method: str, scene: str, reward_mode: str, fields: dict) -> TrainConfig:
+def _has_field(method: str, dotted: str) -> bool:
+    """Whether the config of `method` has the field `dotted` (agent.batch_size, seed, ...)."""
+    node = make_config("test", algo=method)
+    for part in dotted.split("."):
+        if not dataclasses.is_dataclass(node) or part not in {f.name for f in dataclasses.fields(node)}:
+            return False
+        node = getattr(node, part)
+    return True
+
+
+def _applicable(method: str, fields: dict) -> dict:
+    """The fields of `fields` that the config of `method` has."""
+    return {k: v for k, v in fields.items() if _has_field(method, k)}
+
+
+def _check_fields_apply(sweep: SweepConfig, fields: dict) -> None:
+    """A sweep field must apply to at least one of its learning methods."""
+    learners = [parse_method(spec)[0] for spec in sweep.methods if parse_method(spec)[0] not in baselines.NAMES]
+    for field in fields:
+        if learners and not any(_has_field(m, field) for m in learners):
+            raise ConfigError(f"no method of the sweep ({', '.join(dict.fromkeys(learners))}) has the field {field!r}; `python -m irm_nav.train --help` lists them")
+
+
+def _train_config(sweep: SweepConfig, method: str, scene: str, reward_mode: str, shared: dict, own: dict) -> TrainConfig:
+    """The config of a cell: the sizing and the sweep's fields where `method` has them, then
+    the arm's own fields (which must all be its)."""
     sizing = QUICK_SIZING if sweep.quick else GPU_SIZING if sweep.preset == "gpu" else {}
     preset = "test" if sweep.quick else sweep.preset
     split_envs = {"devices": sweep.device_count()} if sweep.parallel == "envs" else {}
-    return make_config(preset, **{**sizing, **fields, **split_envs}, algo=method, env_name=scene, **{"env.reward_mode": reward_mode})
+    fields = {**_applicable(method, {**sizing, **shared}), **own, **split_envs}
+    return make_config(preset, **fields, algo=method, env_name=scene, **{"env.reward_mode": reward_mode})
 
 
 def seeds_of(sweep: SweepConfig, config: TrainConfig, method: str | None = None) -> list[int]:

@@ -24,7 +24,6 @@ from jax import numpy as jp
 from irm_nav import envs, records
 from irm_nav.evaluation import baselines
 from irm_nav.training import distributed
-from irm_nav.agents.common import Hyper
 from irm_nav.evaluation.protocol import TestSet
 from irm_nav.sweep.plan import Cell, SweepConfig, seeds_of
 from irm_nav.training.config import config_to_json
@@ -53,7 +52,7 @@ class Program(NamedTuple):
     interval: typing.Callable
     evaluate: typing.Callable
     keys: jax.Array
-    hypers: Hyper
+    hypers: object  # TrainConfig.Hyper, stacked over the runs
     test_set: TestSet
     other_scenes: tuple[tuple[str, envs.NavEnv, TestSet, typing.Callable], ...]
     compile_s: float

@@ -7,6 +7,7 @@ import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 
@@ -20,7 +21,7 @@ from irm_nav.typed_config import ConfigError
 from irm_nav.training.config import TrainConfig, config_from_json, config_to_json, run_name
 from irm_nav.training.make import make_train
 from irm_nav.training.metrics import TrainingDiverged, find_nan, summarize_call
-from irm_nav.training.trainer import make_evaluate, make_test_set, summarize_test
+from irm_nav.training.trainer import Trainer, make_evaluate, make_test_set, summarize_test
 
 
 def _specs(tree):
@@ -29,8 +30,16 @@ def _specs(tree):
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding, weak_type=x.aval.weak_type), tree)
 
 
-def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, resume: bool = False, progress: bool = True) -> dict:
-    """Trains with logging and checkpoints; returns the final summary (also in summary.json).
+class Finished(NamedTuple):
+    """What `run` returns: the summary (also in summary.json), the trainer and its final state."""
+
+    summary: dict
+    trainer: Trainer
+    state: object
+
+
+def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, resume: bool = False, progress: bool = True) -> Finished:
+    """Trains with logging and checkpoints; returns the summary, the trainer and the final state.
 
     The programs are compiled ahead of the loop (`lower().compile()`): the initial state's
     and the training call's on the critical path, the evaluation's on a worker thread while
@@ -140,4 +149,4 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
           f"{counter.hits} of {counter.requests} programs from the cache); held-out success {eval_summary['success_rate']:.3f} "
           f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes; "
           f"on the {detour['episodes']} detour pairs: success {detour['success_rate']:.3f}, timeouts {detour['timeouts']}); logs in {run_dir}")
-    return result
+    return Finished(result, trainer, state)

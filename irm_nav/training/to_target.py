@@ -21,11 +21,9 @@ from pathlib import Path
 import jax
 
 from irm_nav import records
-from irm_nav.training.checkpoint import Checkpointer
 from irm_nav.typed_config import replace_checked
 from irm_nav.training.config import TrainConfig, config_to_json
 from irm_nav.training.loop import run
-from irm_nav.training.make import make_train
 from irm_nav.training.trainer import make_evaluate, make_test_set, summarize_test
 
 VALIDATION_SEED = 3_000_017  # a third seed: neither training's nor the test pairs'
@@ -35,12 +33,7 @@ def measure_seed(config: TrainConfig, out: Path, test_episodes: int, progress: b
     """Trains one seed to `config.eval.target_success` on the validation pairs, tests the
     policy it stopped at on the test pairs; one row."""
     test_seed = config.eval.seed
-    result = run(replace_checked(config, **{"eval.seed": VALIDATION_SEED}), out=out, progress=progress)
-    trainer = make_train(config)
-    template = jax.eval_shape(trainer.init, jax.random.PRNGKey(config.seed))
-    checkpointer = Checkpointer(Path(result["run"]))
-    state = checkpointer.restore(template)
-    checkpointer.close()
+    result, trainer, state = run(replace_checked(config, **{"eval.seed": VALIDATION_SEED}), out=out, progress=progress)
     trainer = trainer._replace(config=replace_checked(config, eval={"seed": test_seed, "episodes": test_episodes}))
     test_set = make_test_set(trainer)
     test = summarize_test(jax.device_get(make_evaluate(trainer, test_set)(state)), test_set)

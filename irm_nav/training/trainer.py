@@ -42,9 +42,9 @@ def make_env(config: TrainConfig) -> envs.NavEnv:
 
 
 def env_steps_per_call(config: TrainConfig) -> int:
-    """Env steps (all environments together) of one `interval`; an a3c iteration steps n times."""
-    per_iteration = config.num_envs * (config.a3c.n_steps if config.algo == "a3c" else 1)
-    return per_iteration * config.iterations_per_call
+    """Env steps (all environments together) of one `interval` (the agent config says what
+    one iteration steps: an a3c iteration steps every environment n times)."""
+    return config.agent.env_steps_per_iteration(config.num_envs) * config.iterations_per_call
 
 
 def device_trainer(config: TrainConfig, env: envs.NavEnv | None = None, axis_name: str | None = None) -> Trainer:
@@ -53,7 +53,7 @@ def device_trainer(config: TrainConfig, env: envs.NavEnv | None = None, axis_nam
     config.check()
     env = env or make_env(config)
     agent = make_agent(config, env, axis_name)
-    num_calls = max(1, math.ceil(config.total_env_steps / (agent.env_steps_per_iteration * config.iterations_per_call)))
+    num_calls = max(1, math.ceil(config.total_env_steps / env_steps_per_call(config)))
 
     def init(key, hyper=None):
         return agent.init(key, config.hyper() if hyper is None else hyper)
