@@ -46,9 +46,10 @@ render: install
 bench: install
 	$(PY) -m experiments.bench $(ARGS)
 
+# every registered scene (irm_nav/envs/__init__.py), and procedural_maze's held-out mazes
 scenes: install
-	for s in static_maze random_boxes empty dynamic_obstacles procedural_maze trap_probe; do JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=$$s; done
-	JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=procedural_maze layouts=test OUT=docs/images/procedural_maze_test.png
+	JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=all
+	JAX_PLATFORMS=cpu $(PY) -m experiments.show_scene ENV=procedural_maze env.layouts=test OUT=docs/images/procedural_maze_test.png
 
 clean:
 	rm -rf $(VENV) *.egg-info

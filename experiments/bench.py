@@ -177,7 +177,7 @@ def lidar_program(env, steps: int):
 def env_case(name: str, what: str, n: int, steps: int, repeats: int, **overrides) -> dict:
     env = envs.make(name, **overrides)
     cfg = env.config
-    row = {"what": what, "env": Path(cfg.scene).stem, "dynamics": cfg.dynamics, "lidar": cfg.lidar_impl, "beams": cfg.lidar_beams, "batch": n,
+    row = {"what": what, "env": Path(cfg.mjcf).stem, "dynamics": cfg.dynamics, "lidar": cfg.lidar_impl, "beams": cfg.lidar_beams, "batch": n,
            "obstacles": len(env.obstacles.geom_ids)}
     if what == "physics":
         row.update(measure(physics_program(env, n, steps), reset_batch(env, n).pipeline_state, repeats, n * steps))
@@ -356,8 +356,8 @@ def cases(sections, name: str, sizes, dynamics, steps: int, repeats: int, algos,
         for k in obstacles:
             scene = cluttered_scene(k, scratch)
             for impl in sensors.LIDAR_IMPLS:
-                yield case("obstacles", "lidar", scene=scene, lidar_impl=impl)
-            yield case("obstacles", "step+autoreset", scene=scene)
+                yield case("obstacles", "lidar", mjcf=scene, lidar_impl=impl)
+            yield case("obstacles", "step+autoreset", mjcf=scene)
     if "mujoco" in sections:
         for multiray in (False, True):
             yield "mujoco", f"mujoco cpu loop multiray={multiray}", lambda multiray=multiray: mujoco_baseline(name, 2.0, repeats, multiray)

@@ -1,6 +1,7 @@
 """`python -m experiments.show_scene`: a top-down picture of a scene (irm_nav.envs.drawing): walls,
 re-placed boxes, the robot's footprint, the goal, lidar beams and hits, and where moving
-obstacles go. Env fields may be set by name (`layouts=test` shows a held-out procedural maze).
+obstacles go. Env fields are set as in training (`env.layouts=test` shows a held-out
+procedural maze); `ENV=all` draws every registered scene to docs/images/<scene>.png.
 """
 
 from __future__ import annotations
@@ -15,25 +16,36 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from irm_nav import cli, envs  # noqa: E402
-from irm_nav.typed_config import coerce  # noqa: E402
+from irm_nav.typed_config import ConfigError, coerce  # noqa: E402
 from irm_nav.envs.drawing import draw_scene  # noqa: E402
 
 COMMAND = cli.Command(
-    usage="python -m experiments.show_scene ENV=static_maze [SEED=0] [OUT=docs/images/<env>.png] [field=value ...]",
+    usage="python -m experiments.show_scene ENV=static_maze|all [SEED=0] [OUT=docs/images/<env>.png] [env.field=value ...]",
     doc=__doc__,
-    options={"ENV": cli.Option("the scene (default static_maze)"), "SEED": cli.Option("the reset's seed (default 0)"),
-             "OUT": cli.Option("the picture written (default docs/images/<env>.png)")},
+    options={"ENV": cli.Option(lambda: "the scene, or all (default static_maze): " + ", ".join(envs.names())),
+             "SEED": cli.Option("the reset's seed (default 0)"),
+             "OUT": cli.Option("the picture written (default docs/images/<env>.png; with ENV=all, a folder)")},
     fields=envs.NavConfig(),
-    fields_note="env fields (and a scene's own, such as procedural_maze's layouts):",
+    fields_note="env.* fields (and a scene's own, such as procedural_maze's env.layouts), without the env. here:",
 )
 
 
 def main(argv: list[str]) -> Path | None:
-    def show(parsed: cli.Parsed) -> Path:
+    def show(parsed: cli.Parsed) -> Path | list[Path]:
         name = parsed.options.get("ENV", "static_maze")
         seed = coerce("SEED", parsed.options.get("SEED", "0"), int)
-        out = Path(parsed.options.get("OUT", f"docs/images/{name}.png"))
-        env = envs.make(name, **parsed.fields)
+        fields = {}
+        for key, value in parsed.fields.items():
+            if not key.startswith("env."):
+                raise ConfigError(f"{key}={value}: scene fields are set as env.<field>=value (env.{key}={value})")
+            fields[key.removeprefix("env.")] = value
+        if name == "all":
+            folder = Path(parsed.options.get("OUT", "docs/images"))
+            return [draw(scene, seed, folder / f"{scene}.png", fields) for scene in envs.names()]
+        return draw(name, seed, Path(parsed.options.get("OUT", f"docs/images/{name}.png")), fields)
+
+    def draw(name: str, seed: int, out: Path, fields: dict) -> Path:
+        env = envs.make(name, **fields)
         state = jax.jit(env.reset)(jax.random.PRNGKey(seed))
         ranges = jax.jit(env.lidar_ranges)(state.pipeline_state, jax.random.PRNGKey(0))
         fig, ax = plt.subplots(figsize=(6, 6))

@@ -31,14 +31,14 @@ def test_names_and_defaults():
         ("procedural_maze", {"maze_cells": 10}, "maze_cells=10 leaves 0.90 m corridors; start and goal clearances need 1.00 m"),
         ("dynamic_obstacles", {"num_obstacles": (2, 9)}, "num_obstacles (2, 9) asks for more than the 8 obstacles of scene 'dynamic_obstacles'"),
         ("dynamic_obstacles", {"obstacle_speed": "0.5,0.1"}, "obstacle_speed must satisfy 0.0 <= low <= high, got (0.5, 0.1)"),
-        ("dynamic_obstacles", {"scene": "static_maze", "num_obstacles": (0, 0)}, "scene 'static_maze' has walls inside the arena; dynamic_obstacles keeps"),
+        ("dynamic_obstacles", {"mjcf": "static_maze", "num_obstacles": (0, 0)}, "scene 'static_maze' has walls inside the arena; dynamic_obstacles keeps"),
         ("static_maze", {"beams": 10}, "unknown field 'beams' for NavConfig; valid fields: "),
         ("static_maze", {"v_max": "fast"}, "v_max must be a number, got 'fast'"),
         ("static_maze", {"max_steps": 2.5}, "max_steps must be an integer, got 2.5"),
         ("static_maze", {"dynamics": "flying"}, "dynamics='flying' is not valid; choose one of: 'planar', 'wheeled'"),
         ("static_maze", {"max_steps": 0}, "max_steps must be >= 1, got 0"),
         ("static_maze", {"goal_dist_min": 5.0, "goal_dist_max": 2.0}, "goal_dist_min (5.0) must be <= goal_dist_max (2.0)"),
-        ("static_maze", {"scene": "nowhere"}, "scene 'nowhere' not found in"),
+        ("static_maze", {"mjcf": "nowhere"}, "mjcf 'nowhere' not found in"),
         ("static_maze", {"normalize_obs": "perhaps"}, "normalize_obs must be a bool (true/false), got 'perhaps'"),
     ],
 )
@@ -53,7 +53,7 @@ def test_malformed_scene_file_names_file_and_mujoco_message(tmp_path):
     bad = tmp_path / "broken.xml"
     bad.write_text("<mujoco><worldbody><geom type='box' size='1 1'/></worldbody>")
     with pytest.raises(ConfigError) as error:
-        envs.make("static_maze", scene=str(bad))
+        envs.make("static_maze", mjcf=str(bad))
     assert str(bad) in str(error.value) and "XML" in str(error.value)
 
 
@@ -63,7 +63,7 @@ def test_custom_scene_written_anywhere_includes_the_package_assets(tmp_path):
     scene = tmp_path / "elsewhere" / "one_wall.xml"
     scene.parent.mkdir()
     scene.write_text((Path(__file__).parents[1] / "docs" / "examples" / "one_wall.xml").read_text())
-    env = envs.make("empty", scene=str(scene))
+    env = envs.make("empty", mjcf=str(scene))
     assert len(env.obstacles.geom_ids) == len(envs.make("empty").obstacles.geom_ids) + 1
     data = mujoco.MjData(env.mj_model)
     mujoco.mj_forward(env.mj_model, data)
@@ -80,7 +80,7 @@ def test_unknown_include_is_one_line(tmp_path):
     scene = tmp_path / "bad_include.xml"
     scene.write_text('<mujoco><include file="arena.xml"/><include file="nowhere.xml"/></mujoco>')
     with pytest.raises(ConfigError) as error:
-        envs.make("empty", scene=str(scene))
+        envs.make("empty", mjcf=str(scene))
     assert "nowhere.xml" in str(error.value) and "arena.xml, p3dx.xml" in str(error.value) and "\n" not in str(error.value)
 
 

@@ -109,6 +109,8 @@ def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
         # the bonus's own value head, across episodes, recomputed at replay, its weight decaying
         ("irm_td3", {"intrinsic": dict(value="separate", episodic=False, reward="recomputed", schedule="linear", decay_steps=1000)}),
         ("a3c", {"agent.minibatches": 4}),
+        ("sac", {}),
+        ("sac", {"intrinsic": dict(modules=("icm", "rem"), value="separate", episodic=False)}),
     ],
 )
 def test_every_algorithm_trains(algo, overrides):

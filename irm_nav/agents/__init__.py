@@ -11,7 +11,7 @@ learner: TD3 and DDPG in `td3.py`, SAC in `sac.py`; `a3c.py` is on-policy.
 
 from __future__ import annotations
 
-from irm_nav.agents import a3c, td3
+from irm_nav.agents import a3c, sac, td3
 from irm_nav.agents.api import Agent, AgentConfig, Algorithm
 from irm_nav.typed_config import ConfigError
 
@@ -21,6 +21,7 @@ ALGORITHMS: dict[str, Algorithm] = {
     "td3": td3.TD3,
     "icm_td3": td3.ICM_TD3,
     "irm_td3": td3.IRM_TD3,  # the paper's method
+    "sac": sac.SAC,
 }
 
 
@@ -42,9 +43,14 @@ def register(name: str, algorithm: Algorithm) -> None:
     ALGORITHMS[name] = algorithm
 
 
+def unregister(name: str) -> None:
+    """Removes an algorithm `register` added."""
+    ALGORITHMS.pop(name, None)
+
+
 def make_agent(config, env, axis_name: str | None = None) -> Agent:
     """The agent of `config.algo` (an `irm_nav.training.config.TrainConfig`) in `env`."""
     return get(config.algo).agent(config, env, axis_name)
 
 
-__all__ = ["ALGORITHMS", "Agent", "AgentConfig", "Algorithm", "get", "make_agent", "names", "register"]
+__all__ = ["ALGORITHMS", "Agent", "AgentConfig", "Algorithm", "get", "make_agent", "names", "register", "unregister"]

@@ -1,7 +1,12 @@
-"""Environment registry: `make(name, **overrides)`, `build(name, config)`, `make_from_spec(spec, config)` and `names()`.
+"""Scene registry: `make(name, **overrides)`, `build(name, config)`, `make_from_spec(spec,
+config)`, `names()` and `register(name, env_class, default_config)`.
 
-Each scene is one module with a `default_config()` and its environment class. Every
-environment is also registered with Brax (`brax.envs.get_environment(name, **overrides)`).
+Each scene is one module with a `default_config()` (its NavConfig, or a subclass with
+fields of its own, naming its MJCF file) and its environment class; the one line per scene
+in `_REGISTRY` below is all that the commands (`make train ENV=`, `make scenes`, `--help`,
+the sweep's SCENES=) read. A scene defined elsewhere (a test's, a user's) joins with
+`register` (docs/EXTENDING.md). Every scene is also registered with Brax
+(`brax.envs.get_environment(name, **overrides)`).
 """
 
 from __future__ import annotations
@@ -63,14 +68,27 @@ def parse_spec(spec: str) -> tuple[str, dict]:
 
 def make_from_spec(spec: str, config: NavConfig, trained_on: str) -> NavEnv:
     """Builds the scene of `spec` with the fields that `config` (of scene `trained_on`)
-    changed from that scene's defaults, where the new scene has them, but for `scene`: how
+    changed from that scene's defaults, where the new scene has them, but for `mjcf`: how
     a policy trained on one scene is tested on another with the same observation."""
     name, own = parse_spec(spec)
     base = default_config(trained_on)
-    fields = {f.name for f in dataclasses.fields(default_config(name))} - {"scene"}
+    fields = {f.name for f in dataclasses.fields(default_config(name))} - {"mjcf"}
     changed = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
                if f.name in fields and getattr(config, f.name) != getattr(base, f.name)}
     return make(name, **{**changed, **own})
+
+
+def register(name: str, env_class: type[NavEnv], config_fn: Callable[[], NavConfig]) -> None:
+    """Adds (or replaces) a scene: its environment class and the function of its default config."""
+    if not (isinstance(env_class, type) and issubclass(env_class, NavEnv)):
+        raise TypeError(f"register({name!r}, ...) takes a NavEnv subclass, got {env_class!r}")
+    _REGISTRY[name] = (env_class, config_fn)
+    brax_envs.register_environment(name, lambda _n=name, **kw: make(_n, **kw))
+
+
+def unregister(name: str) -> None:
+    """Removes a scene `register` added."""
+    _REGISTRY.pop(name, None)
 
 
 def _lookup(name: str):
@@ -82,4 +100,5 @@ def _lookup(name: str):
 for _name in _REGISTRY:
     brax_envs.register_environment(_name, lambda _n=_name, **kw: make(_n, **kw))
 
-__all__ = ["COLLISION", "GOAL", "RUNNING", "TIMEOUT", "NavConfig", "NavEnv", "build", "default_config", "make", "make_from_spec", "names", "parse_spec"]
+__all__ = ["COLLISION", "GOAL", "RUNNING", "TIMEOUT", "NavConfig", "NavEnv", "build", "default_config", "make", "make_from_spec", "names",
+           "parse_spec", "register", "unregister"]

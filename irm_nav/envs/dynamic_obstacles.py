@@ -84,13 +84,13 @@ class DynamicObstacles(NavEnv):
         super().__init__(config)
         self._mocap, self._reach = mocap_obstacles(self.mj_model, "obstacle")
         if config.num_obstacles[1] > len(self._mocap):
-            raise ConfigError(f"num_obstacles {config.num_obstacles} asks for more than the {len(self._mocap)} obstacles of scene {config.scene!r}")
+            raise ConfigError(f"num_obstacles {config.num_obstacles} asks for more than the {len(self._mocap)} obstacles of scene {config.mjcf!r}")
         self.path_slots = slice(NUSERDATA, NUSERDATA + len(PATH_FIELDS) * len(self._mocap))  # in userdata
         # paths are kept inside the arena by its bounds alone (exact, and cheap in the reset
         # that AutoReset runs at every step), so no static wall may stand inside it
         centres = np.asarray(self._static_frames[0])
         if np.any(np.all((centres > self.arena_lo + 0.2) & (centres < self.arena_hi - 0.2), axis=-1)):
-            raise ConfigError(f"scene {config.scene!r} has walls inside the arena; dynamic_obstacles keeps paths clear of the outer walls only")
+            raise ConfigError(f"scene {config.mjcf!r} has walls inside the arena; dynamic_obstacles keeps paths clear of the outer walls only")
         # how far the outer walls reach in from the bounds (half their thickness): the deepest
         # point of the bounds' outline inside a wall
         t = np.linspace(0.0, 1.0, 101)[:, None]

@@ -4,7 +4,7 @@ from irm_nav.envs.nav_env import NavConfig, NavEnv
 
 
 def default_config() -> NavConfig:
-    return NavConfig(scene="empty")
+    return NavConfig(mjcf="empty")
 
 
 class Empty(NavEnv):

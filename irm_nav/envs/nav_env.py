@@ -65,7 +65,7 @@ _SAFE_POINTS = 1024  # fallback start / goal points kept per layout
 class NavConfig:
     """Environment configuration. Every field can be overridden by name in `envs.make`."""
 
-    scene: str = "static_maze"  # MJCF file stem under assets/scenes/, or a path to an .xml scene
+    mjcf: str = "static_maze"  # the MJCF file: a stem under assets/scenes/, or a path to an .xml file
     dynamics: Literal["planar", "wheeled"] = "planar"  # planar: servoed base, no contacts; wheeled: free base on wheel contacts
     control_dt: float = 0.1  # s per control step (the paper's 10 Hz)
     substeps: int | None = None  # physics steps per control step; None: 5 (planar) or 10 (wheeled)
@@ -145,20 +145,20 @@ class NavConfig:
             self.goal_dist_max > self.goal_radius,
             f"goal_dist_max ({self.goal_dist_max}) must exceed goal_radius ({self.goal_radius})",
         )
-        if self.scene.endswith(".xml"):
-            require(Path(self.scene).is_file(), f"scene file {self.scene} does not exist")
+        if self.mjcf.endswith(".xml"):
+            require(Path(self.mjcf).is_file(), f"mjcf file {self.mjcf} does not exist")
         else:
             scenes = sorted(p.stem for p in SCENES.glob("*.xml"))
-            require(self.scene in scenes, f"scene {self.scene!r} not found in {SCENES}; available: {', '.join(scenes)}")
+            require(self.mjcf in scenes, f"mjcf {self.mjcf!r} not found in {SCENES}; available: {', '.join(scenes)}")
 
-    def scene_path(self) -> Path:
-        return Path(self.scene) if self.scene.endswith(".xml") else SCENES / f"{self.scene}.xml"
+    def mjcf_path(self) -> Path:
+        return Path(self.mjcf) if self.mjcf.endswith(".xml") else SCENES / f"{self.mjcf}.xml"
 
 
 def load_model(config: NavConfig, edit=None) -> mujoco.MjModel:
     """Compiles the scene for the chosen dynamics mode, after `edit(spec)` (bodies a scene adds
     in code); errors name the file and MuJoCo's message."""
-    path = config.scene_path()
+    path = config.mjcf_path()
     try:
         spec = read_spec(path)
         spec.nuserdata = NUSERDATA
@@ -222,7 +222,7 @@ class NavEnv(Env):
             horizontal = config.dynamics == "planar"
             self._cast = sensors.make_caster(config.lidar_impl, m, bodyexclude=self._robot_bodies, mjx_model=self.mjx_model, horizontal=horizontal)
         except ValueError as error:
-            raise ConfigError(f"scene {config.scene!r}: {error}") from error
+            raise ConfigError(f"scene {config.mjcf!r}: {error}") from error
         self._lidar_site = m.site("lidar").id
         self._goal_mocap = int(m.body_mocapid[m.body("goal").id])
         self._substeps = config.resolved_substeps()
@@ -509,7 +509,7 @@ class NavEnv(Env):
             return self.arena_lo, self.arena_hi
         lo, hi = np.array(region[:2], np.float32), np.array(region[2:], np.float32)
         if np.any(lo < self.arena_lo) or np.any(hi > self.arena_hi):
-            raise ConfigError(f"{name} {region} reaches outside the arena {tuple(self.arena_lo) + tuple(self.arena_hi)} of scene {self.config.scene!r}")
+            raise ConfigError(f"{name} {region} reaches outside the arena {tuple(self.arena_lo) + tuple(self.arena_hi)} of scene {self.config.mjcf!r}")
         return lo, hi
 
     def _safe_points(self, *specs: tuple[float, np.ndarray, np.ndarray]) -> list[jp.ndarray]:
@@ -527,7 +527,7 @@ class NavEnv(Env):
             points = []
             for layout, free in enumerate((distance >= clearance) & within):
                 if not free.any():
-                    raise ConfigError(f"scene {self.config.scene!r} (layout {layout}) has no free point with clearance {clearance} m in {tuple(lo) + tuple(hi)}")
+                    raise ConfigError(f"scene {self.config.mjcf!r} (layout {layout}) has no free point with clearance {clearance} m in {tuple(lo) + tuple(hi)}")
                 points.append(grid[free][np.linspace(0, free.sum() - 1, _SAFE_POINTS).round().astype(int)])
             out.append(jp.asarray(np.stack(points)))
         return out

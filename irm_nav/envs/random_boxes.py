@@ -7,7 +7,7 @@ from irm_nav.envs.nav_env import NavConfig, NavEnv, mocap_obstacles, yaw_quat
 
 
 def default_config() -> NavConfig:
-    return NavConfig(scene="random_boxes")
+    return NavConfig(mjcf="random_boxes")
 
 
 class RandomBoxes(NavEnv):

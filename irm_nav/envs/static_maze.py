@@ -4,7 +4,7 @@ from irm_nav.envs.nav_env import NavConfig, NavEnv
 
 
 def default_config() -> NavConfig:
-    return NavConfig(scene="static_maze")
+    return NavConfig(mjcf="static_maze")
 
 
 class StaticMaze(NavEnv):

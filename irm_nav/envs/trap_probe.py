@@ -13,7 +13,7 @@ GOAL_REGION = (2.3, -1.3, 3.5, 1.3)  # behind its base
 
 
 def default_config() -> NavConfig:
-    return NavConfig(scene="trap_probe", start_region=START_REGION, goal_region=GOAL_REGION, goal_dist_max=10.0)
+    return NavConfig(mjcf="trap_probe", start_region=START_REGION, goal_region=GOAL_REGION, goal_dist_max=10.0)
 
 
 class TrapProbe(NavEnv):

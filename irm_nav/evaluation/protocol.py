@@ -146,7 +146,7 @@ def make_test_set(env, seed: int, episodes: int, pairs: str = "all", detour_rati
         if len(chosen) == episodes:
             break
         if drawn >= 512 * episodes:
-            raise ValueError(f"fewer than {episodes} of {drawn} pairs drawn from seed {seed} need a detour of {detour_ratio}x in {env.config.scene!r}")
+            raise ValueError(f"fewer than {episodes} of {drawn} pairs drawn from seed {seed} need a detour of {detour_ratio}x in {env.config.mjcf!r}")
         drawn *= 4
     picked = (x[chosen] for x in (keys, start, goal, layout, shortest, detour))
     return TestSet(*picked, detour_ratio, grid.resolution, grid.clearance)

@@ -196,7 +196,8 @@ _OLD_ALGORITHM_FIELDS = {"policy_delay": None}  # None meant "the algorithm's ow
 
 def config_from_json(data: dict) -> TrainConfig:
     """The config a run saved (config.json): its algorithm and scene first, then every group.
-    Files of the earlier layout (the groups `learner` and `a3c`) are read into `agent`."""
+    Files of the earlier layout (the groups `learner` and `a3c`, `env.scene`) are read into
+    `agent` and `env.mjcf`."""
     if isinstance(data.get("env"), str):
         raise ConfigError("this config.json has the flat fields of an older irm_nav (env is a name); it predates the grouped config")
     data = dict(data)
@@ -208,6 +209,8 @@ def config_from_json(data: dict) -> TrainConfig:
             if old.get(key, value) is value:
                 old.pop(key, None)
         data["agent"] = old
+    if isinstance(data.get("env"), dict) and "scene" in data["env"]:  # the MJCF file's field, before it was named mjcf
+        data["env"] = {("mjcf" if k == "scene" else k): v for k, v in data["env"].items()}
     if "modules" not in data.get("intrinsic", {"modules": ()}):
         data["intrinsic"] = {**data["intrinsic"], "modules": list(algorithm.defaults.get("intrinsic.modules", ()))}
     defaults = make_config("gpu", algo=algo, env_name=data.get("env_name", "static_maze"))
