@@ -52,6 +52,7 @@ COMMAND = cli.Command(
         "NUM_ENVS": cli.Option("environments per seed", "num_envs"),
         "EPISODES": cli.Option("test episodes per seed", "eval.episodes"),
         "PAIRS": cli.Option("all or detour: the test pairs", "eval.pairs"),
+        "SETS": cli.Option("the pair sets played after training: validation,test (default) or validation (a sweep that makes a choice)"),
     },
     flags={"--quick": "the smoke-run sizing (tiny networks, 2 seeds, dense reward)", "--report": "train nothing: the outputs of the saved cells",
            "--ray": "send each program to a Ray cluster (ADDRESS, or the one Ray finds)"},
@@ -61,7 +62,7 @@ COMMAND = cli.Command(
 )
 OPTIONS = {"NAME": "name", "METHODS": "methods", "SEEDS": "seeds", "SCENES": "scenes", "REWARDS": "reward_modes", "OUT": "out",
            "TRACE": "trace_episodes", "BOOTSTRAP": "bootstrap_reps", "BUDGET_S": "budget_s", "DEVICES": "devices", "PARALLEL": "parallel",
-           "EVAL_SCENES": "eval_scenes", "PAIR_WITH": "pair_with", "PRESET": "preset", "CACHE": "cache"}
+           "EVAL_SCENES": "eval_scenes", "PAIR_WITH": "pair_with", "PRESET": "preset", "CACHE": "cache", "SETS": "sets"}
 
 
 def parse_args(argv: list[str]) -> tuple[SweepConfig, dict]:

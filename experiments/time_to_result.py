@@ -50,11 +50,11 @@ def main(argv: list[str]) -> dict:
         if not 0 < target <= 1 or seeds < 1 or test_episodes < 1:
             raise ConfigError(f"TARGET must be in (0, 1], SEEDS and TEST_EPISODES >= 1; got {target}, {seeds}, {test_episodes}")
         out = Path(o.get("OUT", f"results/time_to_result/{preset}"))
-        config = make_config(preset, **{"eval.every_calls": 1, **parsed.fields, "eval.target_success": target})
+        config = make_config(preset, **{"eval.every_calls": 1, "eval.episodes": test_episodes, **parsed.fields, "eval.target_success": target})
         compile_cache.enable(o.get("CACHE"))
-        print(f"time to {target:.0%} held-out success: {config.algo} on {config.env_name}, preset {preset}, {seeds} seeds, "
+        print(f"time to {target:.0%} validation success: {config.algo} on {config.env_name}, preset {preset}, {seeds} seeds, "
               f"device {records.device()}", flush=True)
-        result = to_target.measure(config, seeds, out, test_episodes)
+        result = to_target.measure(config, seeds, out)
         text = to_target.table(result)
         records.write_text(out / "time_to_result.md", text + "\n")
         print(text)

@@ -120,7 +120,7 @@ def test_ddpg_is_one_critic_without_smoothing_or_delay():
     np.testing.assert_array_equal(np.asarray(y1), np.asarray(y2))
 
 
-INTRINSIC = IntrinsicConfig(modules=("icm", "rem"), weight=1.0, lr=1e-3, icm_beta=0.2, icm_eta=1.0, gamma=0.99)
+INTRINSIC = IntrinsicConfig(modules=("icm", "rem"), weight=1.0, lr=1e-3, icm_beta=0.2, gamma=0.99)
 INTRINSIC_HYPER = hyper(INTRINSIC)
 
 
@@ -159,8 +159,8 @@ def test_intrinsic_reward_is_larger_for_novel_states(intrinsic):
     state, _ = trained_on(module, state, seen)
     novel = batch(jax.random.PRNGKey(2), n=64)
     novel = novel._replace(obs=novel.obs + 2.0, next_obs=novel.next_obs + 2.0)  # a region never trained on
-    icm_seen, rem_seen = module.raw_rewards(state, seen.obs, seen.action, seen.next_obs, 1.0)
-    icm_new, rem_new = module.raw_rewards(state, novel.obs, novel.action, novel.next_obs, 1.0)
+    icm_seen, rem_seen = module.raw_rewards(state, seen.obs, seen.action, seen.next_obs)
+    icm_new, rem_new = module.raw_rewards(state, novel.obs, novel.action, novel.next_obs)
     assert float(jp.mean(icm_new)) > 3 * float(jp.mean(icm_seen))
     assert float(jp.mean(rem_new)) > 3 * float(jp.mean(rem_seen))
 
@@ -169,14 +169,14 @@ def test_intrinsic_return_stops_at_episode_end(intrinsic):
     module, state = intrinsic
     b = batch(jax.random.PRNGKey(3), n=8)
     done = jp.array([0, 1, 0, 0, 1, 0, 0, 0], jp.float32)
-    reward, new, _ = module.collect(state, b.obs, b.action, b.next_obs, done, b.reward, INTRINSIC_HYPER)
+    reward, new, _ = module.collect(state, b.obs, b.action, b.next_obs, done, b.reward, INTRINSIC_HYPER, jp.bool_(True))
     assert float(jp.min(reward)) >= 0.0
     # the running intrinsic return restarts where an episode ended and keeps going elsewhere
     assert np.all(np.asarray(new.icm_return)[[1, 4]] == 0) and np.all(np.asarray(new.rem_return)[[1, 4]] == 0)
     assert np.all(np.asarray(new.icm_return)[[0, 2, 3]] > 0)
     # a second step: ended environments accumulate only the new episode's reward
-    reward2, newer, _ = module.collect(new, b.obs, b.action, b.next_obs, jp.zeros(8), b.reward, INTRINSIC_HYPER)
-    icm2, _ = module.raw_rewards(new, b.obs, b.action, b.next_obs, 1.0)
+    reward2, newer, _ = module.collect(new, b.obs, b.action, b.next_obs, jp.zeros(8), b.reward, INTRINSIC_HYPER, jp.bool_(True))
+    icm2, _ = module.raw_rewards(new, b.obs, b.action, b.next_obs)
     np.testing.assert_allclose(np.asarray(newer.icm_return)[[1, 4]], np.asarray(icm2)[[1, 4]], rtol=1e-6)
 
 
@@ -334,3 +334,15 @@ def test_per_environment_noise_levels_are_drawn_in_range_and_again_when_an_episo
     for _ in range(30):  # PointGoal's episodes last at most 20 steps: every environment has ended one
         new, _ = step(new)
     assert np.all(np.asarray(new.exploration) != sigma)
+
+
+def test_a_windowed_running_mean_std_forgets_what_came_before():
+    rng = np.random.default_rng(1)
+    first, second = rng.normal(0.0, 1.0, (100, 100)), rng.normal(5.0, 2.0, (100, 100))
+    windowed, cumulative = RunningMeanStd.create(), RunningMeanStd.create()
+    for chunk in np.concatenate([first, second]):
+        windowed = windowed.update(jp.asarray(chunk, jp.float32), window=1000)
+        cumulative = cumulative.update(jp.asarray(chunk, jp.float32))
+    assert float(cumulative.mean) == pytest.approx(np.concatenate([first, second]).mean(), abs=1e-3)  # everything seen
+    assert float(windowed.mean) == pytest.approx(5.0, abs=0.15) and float(windowed.var) == pytest.approx(4.0, rel=0.15)  # the recent
+    assert float(windowed.count) == pytest.approx(1100)

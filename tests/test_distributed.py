@@ -73,7 +73,7 @@ def test_td3_updates_on_shards_equal_the_updates_on_their_whole_batch():
 def test_icm_rem_and_their_normalisers_on_shards_equal_the_whole_batch():
     # one step of collecting (intrinsic rewards, normalised by running statistics of all the
     # environments' returns and observations) and one update of both modules
-    config = IntrinsicConfig(modules=("icm", "rem"), hidden=(16, 16), features=8, weight=1.0, lr=1e-3, icm_beta=0.2, icm_eta=0.01, gamma=0.99)
+    config = IntrinsicConfig(modules=("icm", "rem"), hidden=(16, 16), features=8, weight=1.0, lr=1e-3, icm_beta=0.2, gamma=0.99)
     hyper = typed_hyper(config)
     whole, sharded = Intrinsic(config, OBS, ACT), Intrinsic(config, OBS, ACT, axis_name=AXIS)
     batch = random_batch(4)
@@ -81,7 +81,7 @@ def test_icm_rem_and_their_normalisers_on_shards_equal_the_whole_batch():
 
     def step(module):
         def collect_and_update(state, obs, action, next_obs, done, reward_ext):
-            reward, state, _ = module.collect(state, obs, action, next_obs, done, reward_ext, hyper)
+            reward, state, _ = module.collect(state, obs, action, next_obs, done, reward_ext, hyper, jp.bool_(True))
             return reward, module.update(state, obs, action, next_obs, hyper)[0]
 
         return collect_and_update

@@ -50,7 +50,7 @@ class ToyAgent:
     toward the better of gain +- step on the iteration's mean reward."""
 
     def __init__(self, config, env, axis_name=None):
-        self.config, self.env = config, AutoReset(env)
+        self.config, self.env = config, AutoReset(env, config.pair_draws)
         self.heading = env.config.n_bins + 1
         self.env_steps_per_iteration = config.agent.env_steps_per_iteration(config.num_envs)
 
@@ -117,7 +117,7 @@ def test_a_registered_algorithm_and_scene_run_through_every_command(registered, 
 
     summary = train.main([*TOY, f"OUT={tmp_path}"])
     run_dir = tmp_path / "one_wall-toy-s0"
-    assert summary["updates"] == 1600 // 16 and summary["eval"]["episodes"] == 8
+    assert summary["updates"] == 1600 // 16 and summary["test"]["episodes"] == 8
     assert json.loads((run_dir / "config.json").read_text())["agent"] == {"step": 0.5, "speed": 0.6}
 
     result = evaluate.main([f"RUN={run_dir}", "EPISODES=8"])

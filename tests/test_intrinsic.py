@@ -17,12 +17,13 @@ from tests.point_env import PointGoal
 
 OBS, ACT, ENVS = 6, 2, 8
 GAMMA = 0.9
-HYPER = hyper(IntrinsicConfig(weight=1.0, lr=1e-3, icm_beta=0.2, icm_eta=1.0, gamma=GAMMA))
+HYPER = hyper(IntrinsicConfig(weight=1.0, lr=1e-3, icm_beta=0.2, gamma=GAMMA))
+ON = jp.bool_(True)  # learning has started: the statistics update
 
 
-def module(inputs=None, **overrides):
-    config = IntrinsicConfig(modules=("icm", "rem"), hidden=(16, 16), features=8, **overrides)
-    return Intrinsic(config, OBS, ACT, inputs)
+def module(command_slots=(), **overrides):
+    config = IntrinsicConfig(**{"modules": ("icm", "rem"), "hidden": (16, 16), "features": 8, "norm_window": 0, **overrides})
+    return Intrinsic(config, OBS, ACT, command_slots)
 
 
 def rollout(seed: int, steps: int):
@@ -44,19 +45,19 @@ def discounted(rewards: np.ndarray, done: np.ndarray, gamma: float, episodic: bo
     return out
 
 
-@pytest.mark.parametrize("scale", ["extrinsic", "none"])
-def test_bonus_is_r_hat_in_units_of_the_external_returns_std(scale):
-    m = module(scale=scale)
+@pytest.mark.parametrize("unit", ["extrinsic", "raw"])
+def test_bonus_is_r_hat_in_units_of_the_external_returns_std(unit):
+    m = module(unit=unit)
     state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
     obs, action, next_obs, done, reward = rollout(1, 12)
     collect = jax.jit(m.collect)
     for t in range(12):
-        icm, rem = m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.icm_eta)
-        bonus, state, metrics = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER)
+        icm, rem = m.raw_rewards(state, obs[t], action[t], next_obs[t])
+        bonus, state, metrics = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
     # the statistics of everything seen: the variance of every step's discounted external return
     returns = discounted(np.asarray(reward), np.asarray(done), GAMMA)
-    expected_scale = np.sqrt(returns.var() + 1e-8) if scale == "extrinsic" else 1.0
-    assert float(metrics["intrinsic/scale"]) == pytest.approx(expected_scale, rel=1e-3)
+    expected_scale = np.sqrt(returns.var() + 1e-8) if unit == "extrinsic" else 1.0
+    assert float(metrics["intrinsic/unit"]) == pytest.approx(expected_scale, rel=1e-3)
     r_hat = m.combine(icm / np.sqrt(state.icm_return_rms.var + 1e-8), rem / np.sqrt(state.rem_return_rms.var + 1e-8))
     np.testing.assert_allclose(np.asarray(bonus), expected_scale * np.asarray(r_hat), rtol=1e-3)
     assert float(metrics["intrinsic/icm_raw"]) == pytest.approx(float(jp.mean(icm)), rel=1e-5)
@@ -69,8 +70,8 @@ def test_module_returns_restart_at_episode_ends_only_when_episodic(episodic):
     obs, action, next_obs, done, reward = rollout(2, 6)
     raw = []
     for t in range(6):  # the modules do not learn here, so the raw rewards are those of a fixed module ...
-        raw.append(np.asarray(m.raw_rewards(state, obs[t], action[t], next_obs[t], HYPER.icm_eta)[1]))
-        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER)
+        raw.append(np.asarray(m.raw_rewards(state, obs[t], action[t], next_obs[t])[1]))
+        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
     # ... but obs_rms moves, so compare each step's return with the raw rewards it was fed
     expected = discounted(np.stack(raw), np.asarray(done), GAMMA, episodic)[-1] * (1 - np.asarray(done[-1]) if episodic else 1)
     np.testing.assert_allclose(np.asarray(state.rem_return), expected, rtol=1e-5, atol=1e-6)
@@ -79,31 +80,73 @@ def test_module_returns_restart_at_episode_ends_only_when_episodic(episodic):
     np.testing.assert_allclose(np.asarray(state.ext_return), ext, rtol=1e-5, atol=1e-4)
 
 
-def test_without_the_command_slots_the_inverse_model_cannot_read_the_action():
-    # the next observation ends with the action just taken, as the env's previous command
-    # does; everything else is noise. Fresh data at every step, so that nothing is memorised.
-    def data(key, n=256):
-        k_obs, k_action, k_next = jax.random.split(key, 3)
-        action = jax.random.uniform(k_action, (n, ACT), minval=-1, maxval=1)
-        noise = jax.random.normal(k_next, (n, OBS - ACT))
-        return jax.random.normal(k_obs, (n, OBS)), action, jp.concatenate([noise, action], axis=-1)
+def test_statistics_start_with_learning_and_hold_their_window():
+    m = module(norm_window=64)
+    state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
+    obs, action, next_obs, done, reward = rollout(3, 40)
+    for t in range(5):  # before learning starts: the returns accumulate, their statistics stay at their prior
+        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, jp.bool_(False))
+    for rms in (state.icm_return_rms, state.rem_return_rms, state.ext_return_rms, state.bonus_abs_rms, state.ext_abs_rms):
+        assert float(rms.count) == pytest.approx(1e-4) and float(rms.var) == 1.0
+    assert float(jp.abs(state.ext_return).sum()) > 0
+    for t in range(5, 40):
+        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
+    assert float(state.ext_abs_rms.count) == pytest.approx(64 + ENVS)  # at most the window, plus the last batch
+    # |r_ext|'s mean: a window of 64 samples forgets the start (the last batches weigh most)
+    recent = np.abs(np.asarray(reward[-8:])).mean()
+    assert abs(float(state.ext_abs_rms.mean) - recent) < abs(np.abs(np.asarray(reward[5:])).mean() - recent) + 0.5
 
-    losses = {}
-    for name, inputs in (("full", None), ("no_command", tuple(range(OBS - ACT)))):
-        m = Intrinsic(IntrinsicConfig(modules=("icm",), hidden=(32, 32), features=16), OBS, ACT, inputs)
-        state = m.init(jax.random.PRNGKey(0), 8, HYPER)
-        state = state.replace(obs_rms=state.obs_rms.update(jp.concatenate(data(jax.random.PRNGKey(1), 4096)[::2])))
 
-        @jax.jit
-        def train(state):
-            step = lambda s, key: (m.update(s, *data(key), HYPER)[0], None)
-            return jax.lax.scan(step, state, jax.random.split(jax.random.PRNGKey(2), 250))[0]
+def echo_data(key, n=256):
+    """s, a, s' where s' ends with the action just taken, as the env's previous command
+    does, and s ends with the command before it; everything else is noise. Fresh data at
+    every step, so that nothing is memorised."""
+    k_obs, k_action, k_next = jax.random.split(key, 3)
+    obs = jax.random.normal(k_obs, (n, OBS))
+    action = jax.random.uniform(k_action, (n, ACT), minval=-1, maxval=1)
+    return obs, action, jp.concatenate([jax.random.normal(k_next, (n, OBS - ACT)), action], axis=-1)
 
-        state = train(state)
-        _, metrics = m.update(state, *data(jax.random.PRNGKey(3)), HYPER)  # the loss on unseen data
-        losses[name] = float(metrics["icm/inverse"])
-    assert losses["full"] < 0.02  # reads the answer off s'
-    assert losses["no_command"] > 0.25  # uniform actions have variance 1/3; nothing else predicts them
+
+def trained_icm(inputs: str):
+    """An ICM trained on `echo_data`; its inverse and forward losses on unseen data."""
+    m = Intrinsic(IntrinsicConfig(modules=("icm",), hidden=(32, 32), features=16, inputs=inputs, icm_beta=0.5), OBS, ACT,
+                  command_slots=(OBS - 2, OBS - 1))
+    state = m.init(jax.random.PRNGKey(0), 8, HYPER)
+    state = state.replace(obs_rms=state.obs_rms.update(jp.concatenate(echo_data(jax.random.PRNGKey(1), 4096)[::2])))
+
+    @jax.jit
+    def train(state):
+        step = lambda s, key: (m.update(s, *echo_data(key), HYPER)[0], None)
+        return jax.lax.scan(step, state, jax.random.split(jax.random.PRNGKey(2), 400))[0]
+
+    _, metrics = m.update(train(state), *echo_data(jax.random.PRNGKey(3)), HYPER)
+    return float(metrics["icm/inverse"]), float(metrics["icm/forward"])
+
+
+def test_the_echo_of_the_action_is_left_out_of_s_prime_only():
+    # inverse model: with the echo it reads a off s'; without (either way) nothing predicts it
+    assert trained_icm("full")[0] < 0.02
+    assert trained_icm("no_command")[0] > 0.25 and trained_icm("no_echo")[0] > 0.25  # uniform actions have variance 1/3
+    # s' holds s's command slots under no_echo: the modules never see the action there
+    m = module(command_slots=(OBS - 2, OBS - 1), inputs="no_echo")
+    state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
+    obs, action, next_obs = echo_data(jax.random.PRNGKey(4), 8)
+    x, x_next = m.inputs(state, obs, next_obs)
+    np.testing.assert_array_equal(np.asarray(x_next[:, -2:]), np.asarray(x[:, -2:]))
+    np.testing.assert_array_equal(np.asarray(x_next[:, :-2]), np.asarray(state.obs_rms.normalize(next_obs)[:, :-2]))
+
+
+def test_s_keeps_its_command_for_the_forward_model_unless_no_command():
+    # the previous command is the forward model's only proxy for the lagging velocity: no_echo
+    # keeps it in s (and copies it into s'); no_command leaves it out of both
+    obs, _, next_obs = echo_data(jax.random.PRNGKey(5), 8)
+    for inputs, width in (("no_echo", OBS), ("no_command", OBS - 2), ("full", OBS)):
+        m = module(command_slots=(OBS - 2, OBS - 1), inputs=inputs)
+        state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
+        x, x_next = m.inputs(state, obs, next_obs)
+        assert x.shape[-1] == x_next.shape[-1] == width
+        normalized = state.obs_rms.normalize(obs)
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(normalized if width == OBS else normalized[:, :-2]))
 
 
 def test_the_env_names_its_command_slots(get_env):
@@ -123,10 +166,21 @@ def agent_with(**overrides):
 def test_weight_schedule_constant_and_linear():
     agent, config = agent_with(intrinsic=dict(weight=0.4, schedule="linear", decay_steps=1000))
     h = config.hyper()
-    got = [float(agent.intrinsic_weight(h, jp.int32(t))) for t in (0, 250, 1000, 5000)]
+    state = agent.intrinsic.init(jax.random.PRNGKey(0), 4, h.intrinsic)
+    got = [float(agent.intrinsic_weight(h, jp.int32(t), state)) for t in (0, 250, 1000, 5000)]
     np.testing.assert_allclose(got, [0.4, 0.3, 0.0, 0.0], atol=1e-7)
     agent, config = agent_with(**{"intrinsic.weight": 0.4})
-    assert float(agent.intrinsic_weight(config.hyper(), jp.int32(10**6))) == pytest.approx(0.4)
+    assert float(agent.intrinsic_weight(config.hyper(), jp.int32(10**6), state)) == pytest.approx(0.4)
+
+
+def test_the_share_mode_sets_the_weight_from_the_bonus_and_reward_magnitudes():
+    agent, config = agent_with(intrinsic=dict(share=0.2, weight=7.0))
+    h = config.hyper()
+    state = agent.intrinsic.init(jax.random.PRNGKey(0), 4, h.intrinsic)
+    state = state.replace(ext_abs_rms=state.ext_abs_rms._replace(mean=jp.float32(3.0)), bonus_abs_rms=state.bonus_abs_rms._replace(mean=jp.float32(0.5)))
+    w = float(agent.intrinsic_weight(h, jp.int32(0), state))
+    assert w == pytest.approx(0.2 / 0.8 * 3.0 / 0.5, rel=1e-5)  # then |w b| / (|r| + |w b|) = 1.5 / 4.5 ... = 0.2 of the magnitude
+    assert w * 0.5 / (3.0 + w * 0.5) == pytest.approx(0.2, rel=1e-5)
 
 
 def replayed(n=16, seed=3):
@@ -144,7 +198,7 @@ def test_the_critic_learns_stored_or_recomputed_bonuses_with_their_weight(source
     state = jax.jit(agent.init)(jax.random.PRNGKey(0), h)
     b = replayed()._replace(step_intrinsic=None, step_terminal=None)
     got = agent.critic_batch(b, state.intrinsic, h, jp.float32(0.5))
-    bonus = b.intrinsic if source == "stored" else agent.intrinsic.bonus(state.intrinsic, b.obs, b.action, b.step_obs, h.intrinsic.icm_eta)
+    bonus = b.intrinsic if source == "stored" else agent.intrinsic.bonus(state.intrinsic, b.obs, b.action, b.step_obs)
     np.testing.assert_allclose(np.asarray(got.reward), np.asarray(b.reward + 0.5 * bonus), rtol=1e-6)
     if source == "recomputed":  # from the current modules: not what was stored
         assert not np.allclose(np.asarray(bonus), np.asarray(b.intrinsic))
@@ -189,7 +243,8 @@ def test_actor_ascends_external_plus_weighted_intrinsic_value():
         ({"intrinsic.episodic": False}, "episodic=false needs value=separate"),
         ({"intrinsic.reward": "recomputed", "agent.n_step": 3}, "intrinsic.reward=recomputed needs agent.n_step=1 or intrinsic.value=separate"),
         ({"intrinsic.schedule": "linear"}, "schedule=linear needs decay_steps >= 1"),
-        ({"intrinsic.scale": "huge"}, "scale='huge' is not valid; choose one of: 'extrinsic', 'none'"),
+        ({"intrinsic.unit": "huge"}, "unit='huge' is not valid; choose one of: 'extrinsic', 'raw'"),
+        ({"intrinsic.share": 1.0}, "share must be in [0, 1), got 1.0"),
     ],
 )
 def test_bad_intrinsic_options_are_one_line(overrides, message):
@@ -206,3 +261,43 @@ def test_intrinsic_share_is_the_weighted_bonus_share_of_the_reward_magnitude():
     assert summary["train/intrinsic_share"] == pytest.approx(10.0 / 40.0)
     assert summary["reward/intrinsic"] == pytest.approx(0.1)
 
+
+
+@pytest.fixture(scope="module")
+def point_run():
+    """irm_td3 on the point env: 200 iterations of 16 environments, learning from env step
+    320 on, the bonus held at a 30 % share of the reward's magnitude (statistics over about
+    the last 20 iterations); the metrics of every iteration and the final state."""
+    config = make_config("test", algo="irm_td3", num_envs=16, agent=dict(learning_starts=320, batch_size=32),
+                         intrinsic=dict(share=0.3, norm_window=320))
+    agent = make_agent(config, PointGoal())
+    state = agent.init(jax.random.PRNGKey(0), config.hyper())
+    step = jax.jit(agent.iteration)
+    history = []
+    for _ in range(200):
+        state, metrics = step(state)
+        history.append(jax.device_get(metrics))
+    return config, agent, state, history
+
+
+def test_no_bonus_before_learning_starts(point_run):
+    config, agent, state, history = point_run
+    before = [m for i, m in enumerate(history) if (i + 1) * 16 <= config.agent.learning_starts]
+    assert len(before) == 20 and all(float(m["sum/reward_intrinsic"]) == 0.0 for m in before)
+    assert any(float(m["sum/reward_intrinsic"]) > 0 for m in history[25:])
+
+
+def test_the_agents_intrinsic_sums_add_up(point_run):
+    # every weighted bonus the critic was given is in an episode's sum, ended or still running
+    config, agent, state, history = point_run
+    given = sum(float(m["sum/reward_intrinsic"]) for m in history)
+    in_episodes = sum(float(m["sum/episode_intrinsic"]) for m in history) + float(jp.sum(state.episode_intrinsic))
+    assert in_episodes == pytest.approx(given, rel=1e-4)
+
+
+def test_the_share_mode_holds_the_measured_share(point_run):
+    config, agent, state, history = point_run
+    late = history[60:]
+    bonus = sum(float(m["sum/reward_intrinsic_abs"]) for m in late)
+    external = sum(float(m["sum/reward_external_abs"]) for m in late)
+    assert bonus / (bonus + external) == pytest.approx(0.3, abs=0.06)

@@ -76,7 +76,7 @@ class A3CAgent:
     def __init__(self, config, env, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
         self.ac = config.agent
-        self.env = AutoReset(env)
+        self.env = AutoReset(env, config.pair_draws)
         self.num_envs = config.num_envs // (config.devices if axis_name else 1)  # this device's
         self.env_steps_per_iteration = self.ac.env_steps_per_iteration(config.num_envs)  # all devices' environments, n steps each
         self.policy_net = GaussianPolicy(tuple(config.hidden), env.action_size)

@@ -31,12 +31,16 @@ class RunningMeanStd(NamedTuple):
     def create(cls, shape=()) -> "RunningMeanStd":
         return cls(jp.zeros(shape), jp.ones(shape), jp.full((), 1e-4))
 
-    def update(self, batch: jp.ndarray, axis_name: str | None = None) -> "RunningMeanStd":
-        """Adds `batch`; with an axis name, the batches of all devices (of equal size)."""
+    def update(self, batch: jp.ndarray, axis_name: str | None = None, window: int = 0) -> "RunningMeanStd":
+        """Adds `batch`; with an axis name, the batches of all devices (of equal size). With
+        `window` > 0 the statistics hold about the last `window` samples: what came before
+        counts as at most `window` samples (an exponential forgetting of that horizon)."""
         batch = batch.reshape(-1, *self.mean.shape)
         b_mean = collectives.mean(jp.mean(batch, axis=0), axis_name)
         b_var = collectives.mean(jp.mean(jp.square(batch - b_mean), axis=0), axis_name)
         b_count = collectives.total(batch.shape[0], axis_name)
+        count = jp.minimum(self.count, window) if window else self.count
+        self = self._replace(count=count)
         total = self.count + b_count
         delta = b_mean - self.mean
         mean = self.mean + delta * b_count / total
@@ -76,6 +80,7 @@ def episode_metrics(env_state, reward, intrinsic, episode_return, episode_intrin
         "sum/reward_external": jp.sum(reward),
         "sum/reward_external_abs": jp.sum(jp.abs(reward)),
         "sum/reward_intrinsic": jp.sum(intrinsic),
+        "sum/reward_intrinsic_abs": jp.sum(jp.abs(intrinsic)),
     }
     keep = 1.0 - done
     return episode_return * keep, episode_intrinsic * keep, metrics

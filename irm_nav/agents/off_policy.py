@@ -138,7 +138,7 @@ class OffPolicyAgent:
     def __init__(self, learner_class, config, env, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
         ac, ic = self.ac, self.ic = config.agent, config.intrinsic
-        self.env = AutoReset(env)
+        self.env = AutoReset(env, config.pair_draws)
         shards = config.devices if axis_name else 1
         self.num_envs, self.batch_size = config.num_envs // shards, ac.batch_size // shards  # this device's
         self.env_steps_per_iteration = ac.env_steps_per_iteration(config.num_envs)  # all devices' environments, one step each
@@ -151,18 +151,17 @@ class OffPolicyAgent:
         self.intrinsic = None
         if uses_intrinsic:
             # the previous command's slots hold, in s', the action itself (intrinsic.py)
-            echo = set(getattr(env, "command_slots", ())) if ic.inputs == "no_command" else set()
-            inputs = None if not echo else tuple(i for i in range(obs_size) if i not in echo)
-            self.intrinsic = Intrinsic(ic, obs_size, action_size, inputs, axis_name)
+            self.intrinsic = Intrinsic(ic, obs_size, action_size, tuple(getattr(env, "command_slots", ())), axis_name)
         sample = ac.updates_per_step * self.batch_size
         self.buffer = make_buffer(ac.buffer_size // shards, sample, min_size=self.batch_size)
         self._example = example_transition(obs_size, action_size, step_fields=head, continued=head and not ic.episodic)
 
-    def intrinsic_weight(self, h, env_steps: jp.ndarray) -> jp.ndarray:
-        """w(t): `intrinsic.weight`, constant or decaying linearly to 0 (`intrinsic.schedule`)."""
-        w = h.intrinsic.weight
+    def intrinsic_weight(self, h, env_steps: jp.ndarray, intrinsic: IntrinsicState) -> jp.ndarray:
+        """w(t): `intrinsic.weight`, or the weight that holds `intrinsic.share`, constant or
+        decaying linearly to 0 (`intrinsic.schedule`)."""
+        w = self.intrinsic.weight(intrinsic, h.intrinsic)
         if self.ic.schedule == "linear":
-            return linear_schedule(w, jp.zeros_like(w), env_steps, self.ic.decay_steps)
+            return w * linear_schedule(jp.ones_like(w), jp.zeros_like(w), env_steps, self.ic.decay_steps)
         return w
 
     def init(self, key: jax.Array, hyper) -> OffPolicyState:
@@ -245,11 +244,12 @@ class OffPolicyAgent:
         intrinsic, metrics = state.intrinsic, {}
         bonus = weighted = jp.zeros(self.num_envs)
         if self.intrinsic is not None:
-            bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, h.intrinsic)
-            # no bonus before learning starts: the modules are untrained, and the normalisers,
-            # whose first estimates come from a few steps of returns, warm up meanwhile
-            bonus = jp.where(state.env_steps >= ac.learning_starts, bonus, 0.0)
-            weight = self.intrinsic_weight(h, state.env_steps)
+            learning = state.env_steps >= ac.learning_starts
+            bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, h.intrinsic, learning)
+            # no bonus before learning starts: the modules are untrained, and the normalisers
+            # start with learning (intrinsic.py)
+            bonus = jp.where(learning, bonus, 0.0)
+            weight = self.intrinsic_weight(h, state.env_steps, intrinsic)
             weighted = weight * bonus
             metrics["intrinsic/weight"] = weight
         discount = jp.full(self.num_envs, h.discount)
@@ -299,7 +299,7 @@ class OffPolicyAgent:
         updates = self.ac.updates_per_step
         sample = self.buffer.sample(buffer, k_sample).experience
         batches = jax.tree.map(lambda x: x.reshape(updates, self.batch_size, *x.shape[1:]), sample)
-        weight = self.intrinsic_weight(h, env_steps)
+        weight = self.intrinsic_weight(h, env_steps, intrinsic) if self.intrinsic is not None else h.intrinsic.weight
 
         def one(carry, inputs):
             learner, intrinsic = carry
@@ -324,12 +324,12 @@ class OffPolicyAgent:
         if self.intrinsic is None:
             return batch
         if self.recompute:
-            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs, h.intrinsic.icm_eta)
+            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs)
             batch = batch._replace(intrinsic=now, step_intrinsic=None if batch.step_intrinsic is None else now)
         if self.intrinsic_head:
             return batch
         return batch._replace(reward=batch.reward + weight * batch.intrinsic)
 
-    def _no_update_metrics(self, learner, intrinsic, buffer, h, env_steps):
+    def _no_update_metrics(self, learner, intrinsic, buffer, h, env_steps):  # the metrics' shapes, zeros
         shapes = jax.eval_shape(lambda: self._updates(learner, intrinsic, buffer, h, env_steps, jax.random.PRNGKey(0), jax.random.PRNGKey(0))[2])
         return jax.tree.map(lambda s: jp.zeros(s.shape, s.dtype), shapes)

@@ -68,6 +68,7 @@ class SweepConfig:
     train_fields: tuple[str, ...] = ()  # "field=value" or "field=v1|v2" (a list: an axis of the grid), dotted names
     eval_scenes: tuple[str, ...] = ()  # scene specs the trained policies are also tested on (name or name:layouts)
     pair_with: str = "td3"  # the reference cell of the paired comparisons: method, or method:field=value,...
+    sets: tuple[typing.Literal["validation", "test"], ...] = ("validation", "test")  # the pair sets played after training; validation only for a sweep that makes a choice
     cache: str = ""  # the persistent compilation cache's folder, or off (irm_nav.training.compile_cache); empty: the default
 
     def check(self) -> None:
@@ -83,6 +84,8 @@ class SweepConfig:
         for spec in self.eval_scenes:
             envs.parse_spec(spec)
         require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds}")
+        require(len(self.sets) >= 1 and len(set(self.sets)) == len(self.sets), f"sets must list distinct pair sets, got {self.sets}")
+        require(self.sets[-1] == "test" or "test" not in self.sets, f"sets lists test last when it plays both, got {','.join(self.sets)}")
         require(self.trace_episodes >= 0, f"trace_episodes must be >= 0, got {self.trace_episodes}")
         require(self.bootstrap_reps >= 100, f"bootstrap_reps must be >= 100, got {self.bootstrap_reps}")
         require(self.budget_s >= 0, f"budget_s must be >= 0, got {self.budget_s}")

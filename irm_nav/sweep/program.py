@@ -3,8 +3,13 @@ records of its cells; and the cells of the reference policies, which train nothi
 
 Every run of a program starts from PRNGKey(seed), so it trains what `python -m
 irm_nav.train SEED=s` trains (vmapped runs equal separate ones: tests/test_train.py), and
-is tested on the sweep's test set of its scene (the same pairs for every run and every
-program), and on each EVAL_SCENES spec's.
+is played once after training on each of the sweep's pair sets of its scene (SETS: the
+validation pairs, for choices, and the test pairs, for the reported figures; the same
+pairs for every run and every program), and on each EVAL_SCENES spec's last set.
+
+A cell's record holds the figures of its last set (test, or validation when the sweep
+plays only that) under `per_seed` and `episodes`, the set's name under `pair_set`, and,
+when both were played, the validation pairs' under `validation`.
 """
 
 from __future__ import annotations
@@ -42,18 +47,18 @@ CURVES = {
 
 
 class Program(NamedTuple):
-    """One program compiled: its trainer, the AOT-compiled init, interval and test functions,
-    the keys and `Hyper` values of its runs (cell r // seeds, seed r % seeds), its test set,
-    and per EVAL_SCENES spec the scene, its test set and its compiled test (state ->
-    episodes of every run)."""
+    """One program compiled: its trainer, the AOT-compiled init, interval and per pair set
+    the test function, the keys and `Hyper` values of its runs (cell r // seeds, seed r %
+    seeds), its pair sets, and per EVAL_SCENES spec the scene, its pairs and its compiled
+    test (state -> episodes of every run)."""
 
     trainer: Trainer
     init: typing.Callable
     interval: typing.Callable
-    evaluate: typing.Callable
+    evaluate: dict  # set name -> compiled state -> episodes
     keys: jax.Array
     hypers: object  # TrainConfig.Hyper, stacked over the runs
-    test_set: TestSet
+    sets: dict  # set name ("validation", "test") -> TestSet
     other_scenes: tuple[tuple[str, envs.NavEnv, TestSet, typing.Callable], ...]
     compile_s: float
 
@@ -66,12 +71,12 @@ class TestSets:
     def __init__(self):
         self._sets, self._lock = {}, threading.Lock()
 
-    def get(self, spec: str, trainer: Trainer, env: envs.NavEnv) -> TestSet:
+    def get(self, spec: str, trainer: Trainer, env: envs.NavEnv, which: str = "test") -> TestSet:
         cfg = trainer.config
-        key = (spec, json.dumps(records.jsonable(dataclasses.asdict(env.config))), cfg.eval)
+        key = (spec, json.dumps(records.jsonable(dataclasses.asdict(env.config))), cfg.eval, which)
         with self._lock:
             if key not in self._sets:
-                self._sets[key] = make_test_set(trainer, env)
+                self._sets[key] = make_test_set(trainer, env, which)
             return self._sets[key]
 
 
@@ -82,16 +87,16 @@ def compile_program(sweep: SweepConfig, cells: list[Cell], test_sets: TestSets) 
     keys = jp.stack([jax.random.PRNGKey(seed) for _, seed in runs])
     hypers = jax.tree.map(lambda *xs: jp.stack(xs), *(cell.config.hyper() for cell, _ in runs))
     split_runs = sweep.device_count() if sweep.parallel == "seeds" else 1
-    test_set = test_sets.get(cells[0].scene, trainer, trainer.env)
-    evaluate = make_evaluate(trainer, test_set, sweep.trace_episodes)
-    init, interval, evaluate = distributed.compile_runs(trainer, evaluate, keys, hypers, split_runs)
+    sets = {which: test_sets.get(cells[0].scene, trainer, trainer.env, which) for which in sweep.sets}
+    plays = {which: make_evaluate(trainer, pairs, sweep.trace_episodes if which == sweep.sets[-1] else 0) for which, pairs in sets.items()}
+    init, interval, evaluate = distributed.compile_runs(trainer, plays, keys, hypers, split_runs)
     other_scenes = []
     for spec in sweep.eval_scenes:
         env = envs.make_from_spec(spec, trainer.config.env, trainer.config.env_name)
-        there = test_sets.get(spec, trainer, env)
+        there = test_sets.get(spec, trainer, env, sweep.sets[-1])
         test = jax.jit(jax.vmap(make_evaluate(trainer._replace(env=env), there))).lower(init.out_info).compile()
         other_scenes.append((spec, env, there, test))
-    return Program(trainer, init, interval, evaluate, keys, hypers, test_set, tuple(other_scenes), time.perf_counter() - t0)
+    return Program(trainer, init, interval, evaluate, keys, hypers, sets, tuple(other_scenes), time.perf_counter() - t0)
 
 
 def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, label: str, progress: bool = True) -> list[dict]:
@@ -122,9 +127,11 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, label:
     bar.close()
     t2 = time.perf_counter()
 
-    episodes = jax.device_get(compiled.evaluate(state))
+    played = {which: jax.device_get(program(state)) for which, program in compiled.evaluate.items()}
     problems = [find_nan(last[r], trainer.agent.params(jax.tree.map(itemgetter(r), state))) for r in range(runs)]
-    per_run = [summarize_test(jax.tree.map(itemgetter(r), episodes), compiled.test_set) for r in range(runs)]
+    per_set = {which: [summarize_test(jax.tree.map(itemgetter(r), eps), compiled.sets[which]) for r in range(runs)] for which, eps in played.items()}
+    shown = sweep.sets[-1]  # the test pairs where played, else the validation pairs
+    episodes, test_set, per_run = played[shown], compiled.sets[shown], per_set[shown]
     other_scenes = {}
     for spec, env, there, test in compiled.other_scenes:
         played = jax.device_get(test(state))
@@ -156,20 +163,30 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, label:
             "updates_per_seed": totals["updates"][rows],
             "actor_updates_per_seed": totals["actor_updates"][rows],
             "program": program,
+            "pair_set": shown,
             "per_seed": per_run[rows],
+            **({"validation": _set_record(played["validation"], per_set["validation"], rows, compiled.sets["validation"])}
+               if shown != "validation" else {}),
             "other_scenes": {spec: summaries[rows] for spec, summaries in other_scenes.items()},
             "diverged": problems[rows],
             "curves": {"env_steps": curves["env_steps"], **{k: np.asarray(v)[:, rows].T for k, v in curves.items() if k != "env_steps"}},
-            "episodes": {
-                **{k: np.asarray(episodes[k])[rows] for k in ("outcome", "steps", "path_length")},
-                "shortest_path": compiled.test_set.shortest,
-                "detour": compiled.test_set.detour,
-            },
-            "traces": _traces(episodes, c * len(seeds), compiled.test_set),
+            "episodes": _episodes(episodes, rows, test_set),
+            "traces": _traces(episodes, c * len(seeds), test_set),
             "device": records.device(),
             "versions": records.versions(),
         })
     return out
+
+
+def _episodes(episodes: dict, rows, test_set: TestSet) -> dict:
+    """The per-episode record of some runs on a set: outcome, steps, path length (runs x
+    episodes) and the set's shortest paths and detour pairs."""
+    return {**{k: np.asarray(episodes[k])[rows] for k in ("outcome", "steps", "path_length")},
+            "shortest_path": test_set.shortest, "detour": test_set.detour}
+
+
+def _set_record(episodes: dict, per_run: list, rows, test_set: TestSet) -> dict:
+    return {"per_seed": per_run[rows], "episodes": _episodes(episodes, rows, test_set)}
 
 
 def _traces(episodes: dict, run: int, test_set: TestSet) -> list[dict]:
@@ -185,17 +202,19 @@ def _traces(episodes: dict, run: int, test_set: TestSet) -> list[dict]:
 
 def run_reference(sweep: SweepConfig, cell: Cell, test_sets: TestSets) -> dict:
     """The record of a reference policy's cell (irm_nav.evaluation.baselines): no training; its test on
-    the sweep's test set (and EVAL_SCENES), once, or once per seed for the random policy."""
+    the sweep's last pair set (the test pairs where played; and EVAL_SCENES), once, or once
+    per seed for the random policy."""
     t0 = time.perf_counter()
     trainer = Trainer(cell.config, make_env(cell.config), None, None, None, None, 0)
     seeds = seeds_of(sweep, cell.config, cell.method)
-    test_set = test_sets.get(cell.scene, trainer, trainer.env)
+    shown = sweep.sets[-1]
+    test_set = test_sets.get(cell.scene, trainer, trainer.env, shown)
     play = baselines.player(cell.method, trainer.env, test_set, sweep.trace_episodes)
     runs = [play(seed) for seed in seeds]
     other_scenes = {}
     for spec in sweep.eval_scenes:
         env = envs.make_from_spec(spec, cell.config.env, cell.config.env_name)
-        there = test_sets.get(spec, trainer, env)
+        there = test_sets.get(spec, trainer, env, shown)
         play_there = baselines.player(cell.method, env, there)
         other_scenes[spec] = [summarize_test(play_there(seed), there) for seed in seeds]
     eval_s = time.perf_counter() - t0
@@ -205,6 +224,7 @@ def run_reference(sweep: SweepConfig, cell: Cell, test_sets: TestSets) -> dict:
         "seeds": seeds, "smoke_run": sweep.quick, "reference_policy": True, "config": config_to_json(cell.config),
         "env_steps_per_seed": 0, "updates_per_seed": [0] * len(seeds), "actor_updates_per_seed": [0] * len(seeds),
         "program": {"cells": [cell.id], "runs": len(seeds), "devices": 1, "compile_s": 0.0, "train_s": 0.0, "eval_s": eval_s, "env_steps_per_s": 0.0},
+        "pair_set": shown,
         "per_seed": [summarize_test(r, test_set) for r in runs],
         "other_scenes": other_scenes,
         "diverged": [None] * len(seeds),

@@ -58,28 +58,27 @@ from irm_nav import envs, records  # noqa: E402
 from irm_nav.envs.drawing import draw_scene  # noqa: E402
 from irm_nav.envs import COLLISION, GOAL  # noqa: E402
 from irm_nav.evaluation.protocol import episode_starts  # noqa: E402
-from irm_nav.evaluation.stats import mean_or_nan, t_interval, wilson_interval  # noqa: E402
+from irm_nav.evaluation.stats import mean_or_nan, paired_t, t_interval, wilson_interval  # noqa: E402
 from irm_nav.sweep import store  # noqa: E402
 from irm_nav.sweep.plan import Cell, SweepConfig  # noqa: E402
 from irm_nav.sweep.store import other_scenes  # noqa: E402
 from irm_nav.training.config import config_from_json  # noqa: E402
 from irm_nav.training.trainer import make_env  # noqa: E402
 
-# (key in `seed_figures`, column, scale and format in the markdown table, upper bound of the
-# figure: t intervals over a few seeds are clipped to [0, bound])
+# (key in `seed_figures`, column, scale and format in the markdown table)
 TABLE = (
-    ("success_rate", "SR (%)", 100.0, ".1f", 1.0),
-    ("collision_rate", "CR (%)", 100.0, ".1f", 1.0),
-    ("ass", "ASS (steps)", 1.0, ".1f", "max_steps"),
-    ("cs", "CS (steps)", 1.0, ".1f", "max_steps"),
-    ("timeouts", "timeouts", 1.0, ".1f", "episodes"),
-    ("spl", "SPL", 1.0, ".3f", 1.0),
-    ("detour_success_rate", "detour SR (%)", 100.0, ".1f", 1.0),
-    ("detour_timeouts", "detour timeouts", 1.0, ".1f", "episodes"),
-    ("updates", "updates (k)", 1e-3, ".1f", np.inf),
-    ("actor_updates", "actor updates (k)", 1e-3, ".1f", np.inf),
-    ("bonus_share_early", "bonus share, 1st quarter (%)", 100.0, ".1f", 1.0),
-    ("bonus_share_late", "bonus share, last quarter (%)", 100.0, ".1f", 1.0),
+    ("success_rate", "SR (%)", 100.0, ".1f"),
+    ("collision_rate", "CR (%)", 100.0, ".1f"),
+    ("ass", "ASS (steps)", 1.0, ".1f"),
+    ("cs", "CS (steps)", 1.0, ".1f"),
+    ("timeouts", "timeouts", 1.0, ".1f"),
+    ("spl", "SPL", 1.0, ".3f"),
+    ("detour_success_rate", "detour SR (%)", 100.0, ".1f"),
+    ("detour_timeouts", "detour timeouts", 1.0, ".1f"),
+    ("updates", "updates (k)", 1e-3, ".1f"),
+    ("actor_updates", "actor updates (k)", 1e-3, ".1f"),
+    ("bonus_share_early", "bonus share, 1st quarter (%)", 100.0, ".1f"),
+    ("bonus_share_late", "bonus share, last quarter (%)", 100.0, ".1f"),
 )
 PAIRED = ("success_rate", "detour_timeouts", "timeouts")
 # what the reference rows are (irm_nav.evaluation.baselines), in their labels
@@ -105,16 +104,37 @@ def load_rliable():
     return library, metrics
 
 
+def validation_view(cell: dict) -> dict:
+    """A cell played on both pair sets as if it had been played on the validation pairs alone."""
+    if "validation" not in cell:
+        return cell
+    return {**cell, **cell["validation"], "pair_set": "validation", "traces": [], "other_scenes": {}}
+
+
+def pair_set(cells: list[dict]) -> str:
+    """The pair set the cells' figures come from: test, or validation for a sweep that
+    played only the validation pairs (a sweep that makes a choice)."""
+    return "validation" if any(cell.get("pair_set") == "validation" for cell in cells) else "test"
+
+
 def write(out_dir: Path, sweep, cells: list[dict], wall_s: float) -> list[Path]:
-    """Writes every output file from `cells`; returns their paths."""
+    """Writes every output file from `cells`; returns their paths. The figures are the test
+    pairs' (once per cell) where played; with both sets, table1_validation.md/.csv hold the
+    validation pairs' figures of the same cells."""
     t0 = time.perf_counter()
     groups = settings(cells)
     smoke = any(cell["smoke_run"] for cell in cells)
-    rows = aggregate(groups, sweep.bootstrap_reps, getattr(sweep, "pair_with", "td3"))
+    reference = getattr(sweep, "pair_with", "td3")
+    rows = aggregate(groups, sweep.bootstrap_reps, reference)
     paths = [
         records.write_text(out_dir / "table1.md", table_markdown(rows, groups, sweep.bootstrap_reps, smoke)),
         records.write_text(out_dir / "table1.csv", table_csv(rows, smoke)),
     ]
+    if any("validation" in cell for cell in cells):
+        views = settings([validation_view(cell) for cell in cells])
+        validation_rows = aggregate(views, sweep.bootstrap_reps, reference)
+        paths += [records.write_text(out_dir / "table1_validation.md", table_markdown(validation_rows, views, sweep.bootstrap_reps, smoke)),
+                  records.write_text(out_dir / "table1_validation.csv", table_csv(validation_rows, smoke))]
     title = f"sweep {sweep.name}" + (f": {SMOKE}" if smoke else "")
     for name, draw in (("fig5_steps_hist.png", fig5_steps_hist), ("fig6_timeouts.png", fig6_timeouts),
                        ("learning_curves.png", learning_curves), ("trajectories.png", trajectories)):
@@ -192,11 +212,17 @@ def _at(values, i):
 
 def _bonus_share(cell: dict, i: int, first: bool):
     """Seed i's `train/intrinsic_share` averaged over the first (or last) quarter of its
-    logging calls: what part of the reward the critic learned from was the bonus."""
-    shares = (cell.get("curves") or {}).get("intrinsic_share")
+    logging calls after learning starts (before it the bonus is masked): what part of the
+    reward the critic learned from was the bonus."""
+    curves = cell.get("curves") or {}
+    shares = curves.get("intrinsic_share")
     if not shares:
         return None
-    calls = np.asarray(shares[i], float)
+    agent = cell["config"].get("agent", cell["config"].get("learner", {}))
+    starts = agent.get("learning_starts", 0)
+    calls = np.asarray(shares[i], float)[np.asarray(curves["env_steps"]) > starts]
+    if not len(calls):
+        return None
     quarter = max(1, -(-len(calls) // 4))
     return mean_or_nan(calls[:quarter] if first else calls[-quarter:])
 
@@ -212,10 +238,9 @@ def aggregate(groups: dict[str, list[dict]], reps: int, reference: str = "td3") 
                    "method": cell["method"], "label": cell_label(cell), "seeds": len(cell["seeds"]),
                    "episodes_per_seed": cell["per_seed"][0]["episodes"], "detour_pairs": _detour_pairs(cell),
                    "reference_policy": bool(cell.get("reference_policy"))}
-            limits = {"episodes": row["episodes_per_seed"], "max_steps": _env_config(cell["config"]).max_steps}
-            row.update(_figures(seed_figures(cell), limits, reps))
+            row.update(_figures(seed_figures(cell), reps))
             # the eval scenes keep the training env's max_steps and the cell's eval_episodes
-            row["other_scenes"] = {spec: _figures(seed_figures({**cell, "per_seed": per_seed}), limits, reps)
+            row["other_scenes"] = {spec: _figures(seed_figures({**cell, "per_seed": per_seed}), reps)
                                    for spec, per_seed in other_scenes(cell).items()}
             row["paired"] = paired_differences(cell, ref) if ref is not None and ref is not cell else None
             row["reference"] = None if ref is None else cell_label(ref)
@@ -264,9 +289,9 @@ def paired_differences(cell: dict, ref: dict) -> dict:
         value = lambda figures: np.nan if figures[key] is None else figures[key]
         a = np.array([value(m) for m, _ in pairs], float)
         b = np.array([value(t) for _, t in pairs], float)
-        d = a - b
-        out[key] = {"mean": mean_or_nan(d), "ci": t_interval(d), "seeds": int(np.sum(np.isfinite(d))),
-                    "cell_mean": mean_or_nan(a), "reference_mean": mean_or_nan(b)}
+        c = paired_t(a, b)
+        out[key] = {"mean": c.mean, "ci": c.ci, "seeds": c.n, "p": c.p, "sd": c.sd, "correlation": c.correlation,
+                    "cell_mean": mean_or_nan(a[np.isfinite(a - b)]), "reference_mean": mean_or_nan(b[np.isfinite(a - b)])}
     return out
 
 
@@ -297,15 +322,15 @@ def exploration(cell: dict) -> dict:
     }
 
 
-def _figures(per_seed: list[dict], limits: dict, reps: int) -> dict:
+def _figures(per_seed: list[dict], reps: int) -> dict:
     """Each TABLE figure over the seeds' figures: mean, t interval, IQM, bootstrap interval."""
     library, metrics = load_rliable()
     values = np.array([[np.nan if s[key] is None else s[key] for key, *_ in TABLE] for s in per_seed], float)
     columns = [col[np.isfinite(col)] for col in values.T]
     iqm, iqm_ci = _iqm_intervals(library, metrics, columns, reps)
     out = {}
-    for (key, *_, bound), column, point, interval in zip(TABLE, columns, iqm, iqm_ci):
-        ci = t_interval(column, bounds=(0.0, limits.get(bound, bound)))
+    for (key, *_), column, point, interval in zip(TABLE, columns, iqm, iqm_ci):
+        ci = t_interval(column)  # not clipped: an interval reaching past a rate's bounds says how little a few seeds resolve
         if len(per_seed) == 1 and per_seed[0].get(f"{key}_ci") is not None:  # one run: the interval over its episodes
             ci = tuple(np.nan if x is None else float(x) for x in per_seed[0][f"{key}_ci"])
         out[key] = {"mean": mean_or_nan(column), "ci": ci, "iqm": point, "iqm_ci": interval, "seeds_defined": len(column)}
@@ -335,16 +360,21 @@ def _iqm_intervals(library, metrics, columns: list[np.ndarray], reps: int):
 
 
 def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> str:
-    lines = ["# Table 1: test figures per method", ""]
+    which = pair_set([cell for cells in groups.values() for cell in cells])
+    lines = [f"# Table 1: {which} figures per method", ""]
+    if which == "validation":
+        lines += ["**Validation pairs**: the data of a choice, not a reported figure (the test pairs were not played).", ""]
     if smoke:
         lines += [f"**{SMOKE}**", ""]
     for label, cells in groups.items():
         config = cells[0]["config"]
         setting = [r for r in rows if r["setting"] == label]
         detour = setting[0]["detour_pairs"]
+        e = config["eval"]
+        episodes, seed = (e.get("validation_episodes", e["episodes"]), e.get("validation_seed")) if which == "validation" else (e["episodes"], e["seed"])
         lines += [
             f"## {label}", "",
-            f"{config['eval']['episodes']} test episodes per seed (start/goal pairs from eval_seed {config['eval']['seed']}"
+            f"{episodes} {which} episodes per seed (start/goal pairs from seed {seed}"
             f"{', detour pairs only' if config['eval'].get('pairs') == 'detour' else ''}, "
             f"at most {_env_config(config).max_steps} steps, deterministic policy), {setting[0]['seeds']} seeds per cell, "
             f"{config['total_env_steps']:,} training env steps per seed, trained on {', '.join(_trained_on(cells))}. "
@@ -363,7 +393,7 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
                                    ("iqm", f"IQM over seeds [95 % stratified bootstrap interval, rliable, {reps:,} resamples]")):
             lines += [f"{caption}:", "", "| cell | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
             for row in setting:
-                cells_text = [_estimate(row[key], statistic, scale, fmt, row["seeds"]) for key, _, scale, fmt, _ in TABLE]
+                cells_text = [_estimate(row[key], statistic, scale, fmt, row["seeds"]) for key, _, scale, fmt in TABLE]
                 cells_text += [_estimate(row["other_scenes"][spec][key], statistic, scale, fmt, row["seeds"]) for spec, (key, _, scale, fmt, _) in extra]
                 lines.append(f"| {row['label']} | " + " | ".join(cells_text) + " |")
             lines.append("")
@@ -376,16 +406,18 @@ def _paired_markdown(setting: list[dict]) -> list[str]:
     if not compared:
         return []
     columns = {key: column for key, column, *_ in TABLE}
-    scales = {key: (scale, fmt) for key, _, scale, fmt, _ in TABLE}
-    lines = [f"Paired with {compared[0]['reference']} (the same seeds and test pairs): mean difference over seeds, cell minus reference "
-             "[95 % paired t interval]:", "",
+    scales = {key: (scale, fmt) for key, _, scale, fmt in TABLE}
+    lines = [f"Paired with {compared[0]['reference']} (the same seeds and pairs): mean difference over seeds, cell minus reference "
+             "[95 % paired t interval], two-sided paired t p (uncorrected: exploratory unless a pre-registered family corrects it), "
+             "and r, the per-seed correlation of the two arms (what pairing buys):", "",
              "| cell | " + " | ".join(f"diff. {columns[key]}" for key in PAIRED) + " | seeds |", "|---" * (len(PAIRED) + 2) + "|"]
     for row in compared:
         texts = []
         for key in PAIRED:
             d = row["paired"][key]
             scale, fmt = scales[key]
-            texts.append(f"{_signed(d['mean'], scale, fmt)} [{_signed(d['ci'][0], scale, fmt)}, {_signed(d['ci'][1], scale, fmt)}]")
+            extra = f"; p {d['p']:.3g}, r {d['correlation']:+.2f}" if "p" in d and np.isfinite(d.get("p", np.nan)) else ""
+            texts.append(f"{_signed(d['mean'], scale, fmt)} [{_signed(d['ci'][0], scale, fmt)}, {_signed(d['ci'][1], scale, fmt)}]{extra}")
         lines.append(f"| {row['label']} | " + " | ".join(texts) + f" | {row['paired'][PAIRED[0]]['seeds']} |")
     return lines + [""]
 
@@ -437,7 +469,7 @@ def table_csv(rows: list[dict], smoke: bool) -> str:
     for prefix in ["", *(f"{spec}/" for spec in specs)]:
         for key, *_ in TABLE:
             header += [f"{prefix}{key}_{s}" for s in ("mean", "ci_lo", "ci_hi", "iqm", "iqm_lo", "iqm_hi", "seeds_defined")]
-    header += ["reference"] + [f"paired/{key}_{s}" for key in PAIRED for s in ("mean", "ci_lo", "ci_hi", "seeds")]
+    header += ["reference"] + [f"paired/{key}_{s}" for key in PAIRED for s in ("mean", "ci_lo", "ci_hi", "seeds", "p", "correlation")]
     header += ["first_goals_median", "seeds_with_goals", "seeds_reached"]
     buffer = io.StringIO()
     writer = csv.writer(buffer)
@@ -452,7 +484,7 @@ def table_csv(rows: list[dict], smoke: bool) -> str:
         line.append(row["reference"] if row["paired"] else "")
         for key in PAIRED:
             d = row["paired"][key] if row["paired"] else {"mean": np.nan, "ci": (np.nan, np.nan), "seeds": ""}
-            line += [d["mean"], *d["ci"], d["seeds"]]
+            line += [d["mean"], *d["ci"], d["seeds"], d.get("p", np.nan), d.get("correlation", np.nan)]
         e = row["exploration"]
         line += [e["first_goals_median"], e["seeds_with_goals"], e["seeds_reached"]]
         writer.writerow(["" if (isinstance(x, float) and not np.isfinite(x)) or x is None else x for x in line])

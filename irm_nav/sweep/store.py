@@ -40,9 +40,20 @@ def is_done(sweep: SweepConfig, cell: Cell) -> bool:
     differ = sorted(k for k in wanted if had.get(k) != wanted[k])
     differ += [] if saved["seeds"] == seeds_of(sweep, cell.config, cell.method) else ["seeds"]
     differ += [] if sorted(other_scenes(saved)) == sorted(sweep.eval_scenes) else ["EVAL_SCENES"]
+    differ += [] if _same_sets(saved, sweep) else ["SETS"]
     if differ:
         raise ConfigError(f"{path} was trained with other settings ({', '.join(differ)}); choose another NAME or remove it")
     return True
+
+
+def _same_sets(record: dict, sweep: SweepConfig) -> bool:
+    """Whether a saved cell was played on the sweep's pair sets: its shown set is the
+    sweep's last (records older than the validation pairs showed the test pairs), and a
+    learner's record has the validation pairs' too when the sweep plays both (a reference
+    row plays only the last set)."""
+    if record.get("pair_set", "test") != sweep.sets[-1]:
+        return False
+    return bool(record.get("reference_policy")) or ("validation" in record) == (len(sweep.sets) > 1)
 
 
 def _flat(tree: dict, prefix: str = "") -> dict:

@@ -33,17 +33,24 @@ from irm_nav.typed_config import ConfigError, Traced, from_dict, group, hyper, r
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
-    """The held-out test: start/goal pairs of a seed training never draws from."""
+    """Held-out start/goal pairs, in two disjoint sets that training never draws from: the
+    validation pairs, read during training and by every choice (early stopping, presets,
+    weights), and the test pairs, read once, at the end, for the reported figure."""
 
-    episodes: int = 1000  # held-out start/goal pairs for evaluation
-    seed: int = 2_000_003  # held-out pairs come from this seed, never used in training
-    every_calls: int = 25  # evaluate every this many calls (log lines); 0: only at the end
-    target_success: float = 0.0  # stop once held-out success reaches this (0: train the full budget)
-    detour_ratio: float = 1.3  # a test pair needs a detour if its shortest path >= this x the straight line
-    pairs: Literal["all", "detour"] = "all"  # detour: test on detour pairs only
+    episodes: int = 1000  # test pairs: the reported figure, played once after training
+    seed: int = 2_000_003  # the test pairs come from this seed
+    validation_episodes: int = 1000  # validation pairs: the evaluations during training and every choice
+    validation_seed: int = 3_000_017  # the validation pairs come from this seed
+    every_calls: int = 25  # evaluate on the validation pairs every this many calls (log lines); 0: only at the end
+    target_success: float = 0.0  # stop once validation success reaches this (0: train the full budget)
+    test: bool = True  # play the test pairs at the end; false for a run that serves a choice (it then never sees them)
+    detour_ratio: float = 1.3  # a pair needs a detour if its shortest path >= this x the straight line
+    pairs: Literal["all", "detour"] = "all"  # detour: both sets hold detour pairs only
 
     def check(self) -> None:
-        require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
+        for name in ("episodes", "validation_episodes"):
+            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self.seed != self.validation_seed, f"seed and validation_seed must differ (the sets are disjoint), both are {self.seed}")
         require(self.every_calls >= 0, f"every_calls must be >= 0, got {self.every_calls}")
         require(0 <= self.target_success <= 1, f"target_success must be in [0, 1], got {self.target_success}")
         require(self.detour_ratio >= 1, f"detour_ratio must be >= 1, got {self.detour_ratio}")
@@ -69,6 +76,7 @@ class TrainConfig:
     iterations_per_call: int = 50  # iterations per jitted call (= one log line)
     checkpoint_every_s: float = 120.0
     devices: int = 1  # data-parallel training over this many devices (irm_nav.training.distributed); 1: one device
+    pair_draws: Literal["episode", "time"] = "episode"  # episode: the k-th episode of an environment has the same start/goal pair in every run of a seed (irm_nav/envs/wrappers.py)
     agent: AgentConfig = TD3Config()  # the algorithm's own fields (the class its registry entry names)
     intrinsic: IntrinsicConfig = IntrinsicConfig(modules=("icm", "rem"))  # the bonus of the off-policy agents
     eval: EvalConfig = EvalConfig()  # the held-out test
@@ -77,6 +85,8 @@ class TrainConfig:
     def check(self) -> None:
         for name in ("total_env_steps", "num_envs", "iterations_per_call", "devices"):
             require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self.seed not in (self.eval.seed, self.eval.validation_seed),
+                f"seed {self.seed} is the seed of the {'test' if self.seed == self.eval.seed else 'validation'} pairs; training must not draw from it")
         algorithm = agents.get(self.algo)
         require(type(self.agent) is algorithm.config,
                 f"agent holds a {type(self.agent).__name__}, but {self.algo} takes a {algorithm.config.__name__}")
@@ -119,7 +129,7 @@ PRESETS: dict[str, dict] = {
     "cpu": {
         "total_env_steps": 480_000, "num_envs": 16, "hidden": (64, 64), "iterations_per_call": 500,
         "intrinsic": dict(lr=1e-3, hidden=(64, 64)),
-        "eval": dict(episodes=200, every_calls=20),
+        "eval": dict(episodes=200, validation_episodes=200, every_calls=20),
     },
     # the Gazebo TD3 code's setting: one environment, batch 40, one update per environment step
     "paper": {
@@ -131,7 +141,7 @@ PRESETS: dict[str, dict] = {
     "test": {
         "total_env_steps": 6_400, "num_envs": 16, "hidden": (32, 32), "iterations_per_call": 50, "checkpoint_every_s": 0.0,
         "intrinsic": dict(lr=1e-3, hidden=(32, 32), features=8),
-        "eval": dict(episodes=32, every_calls=0),
+        "eval": dict(episodes=32, validation_episodes=32, every_calls=0),
     },
 }
 

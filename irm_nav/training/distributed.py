@@ -118,12 +118,13 @@ class Runs(NamedTuple):
 
     init: Callable  # (keys, hypers) -> the state of every run
     interval: Callable  # state -> (state, metrics of the R runs): one logging interval
-    evaluate: Callable  # state -> test episodes of the R runs
+    evaluate: dict[str, Callable]  # per pair set: state -> its episodes of the R runs
 
 
-def compile_runs(trainer: Trainer, evaluate: Callable, keys: jax.Array, hypers, devices: int = 1) -> Runs:
-    """`trainer.init`, `trainer.interval` and `evaluate` (state -> episodes) vmapped over the
-    runs of `keys` and `hypers` (leading axis R) and compiled ahead. With devices > 1 the
+def compile_runs(trainer: Trainer, evaluate: dict[str, Callable], keys: jax.Array, hypers, devices: int = 1) -> Runs:
+    """`trainer.init`, `trainer.interval` and each of `evaluate` (per pair set: state ->
+    episodes) vmapped over the runs of `keys` and `hypers` (leading axis R) and compiled
+    ahead. With devices > 1 the
     runs are split over that many local devices (seeds across devices); they are padded to
     a multiple of `devices` with copies of the first run, whose results are dropped, so
     every device runs as many."""
@@ -152,5 +153,5 @@ def compile_runs(trainer: Trainer, evaluate: Callable, keys: jax.Array, hypers, 
     return Runs(
         init,
         jax.jit(interval, donate_argnums=0, out_shardings=(init.output_shardings, None)).lower(state).compile(),
-        jax.jit(lambda state: first(jax.vmap(evaluate)(state))).lower(state).compile(),
+        {which: jax.jit(lambda state, play=play: first(jax.vmap(play)(state))).lower(state).compile() for which, play in evaluate.items()},
     )

@@ -21,7 +21,7 @@ from irm_nav.typed_config import ConfigError
 from irm_nav.training.config import TrainConfig, config_from_json, config_to_json, run_name
 from irm_nav.training.make import make_train
 from irm_nav.training.metrics import TrainingDiverged, find_nan, summarize_call
-from irm_nav.training.trainer import Trainer, make_evaluate, make_test_set, summarize_test
+from irm_nav.training.trainer import SETS, Trainer, make_player, make_test_set, summarize_test
 
 
 def _specs(tree):
@@ -71,24 +71,31 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
     interval = jax.jit(trainer.interval, donate_argnums=0).lower(_specs(state)).compile()
     startup_s = time.perf_counter() - t_start  # the env and agent built, init run, the call compiled
 
-    def prepare_test(specs):  # the test pairs' shortest paths and the test program, while training starts
-        test_set = make_test_set(trainer)
-        return test_set, make_evaluate(trainer, test_set).lower(specs).compile()
+    sets = [s for s in SETS if s == "validation" or config.eval.test]
+
+    def prepare_sets(specs):  # the held-out pairs' shortest paths and the program that plays them, while training starts
+        pairs = {which: make_test_set(trainer, which=which) for which in sets}
+        player, programs = make_player(trainer), {}
+        for which, test_set in pairs.items():
+            shape = test_set.keys.shape
+            if shape not in programs:  # sets of one size share one program
+                programs[shape] = player.lower(specs, jax.ShapeDtypeStruct(shape, test_set.keys.dtype)).compile()
+        return {which: (test_set, programs[test_set.keys.shape]) for which, test_set in pairs.items()}
 
     compiler = ThreadPoolExecutor(max_workers=1)
-    evaluate_later = compiler.submit(prepare_test, _specs(state))
+    sets_later = compiler.submit(prepare_sets, _specs(state))
     logger = Logger(run_dir, enabled=primary, resume_after=int(state.env_steps) if calls_done else None)
     bar = tqdm(total=trainer.num_calls, initial=calls_done, disable=not (progress and primary), unit="call", dynamic_ncols=True)
     last_save = time.perf_counter()
     reached_target_s = None
-    eval_summary, waited_s = {}, 0.0
+    validation, waited_s = {}, 0.0
 
-    def evaluate(state):
+    def evaluate(state, which: str) -> dict:
         nonlocal waited_s
         t0 = time.perf_counter()
-        test_set, program = evaluate_later.result()  # prepared meanwhile; a wait for it counts as startup
+        test_set, program = sets_later.result()[which]  # prepared meanwhile; a wait for it counts as startup
         waited_s += time.perf_counter() - t0
-        return summarize_test(jax.device_get(program(state)), test_set)
+        return summarize_test(jax.device_get(program(state, test_set.keys)), test_set)
 
     try:
         for call in range(calls_done, trainer.num_calls):
@@ -104,17 +111,18 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
             summary.update({"time/wall_s": logger.resumed_wall_s + time.perf_counter() - t_start, "time/env_steps_per_s": metrics["count/env_steps"] / dt, "time/updates_per_s": summary["updates"] / dt})
             last = call + 1 == trainer.num_calls
             evaluate_now = last or (config.eval.every_calls and (call + 1) % config.eval.every_calls == 0)
-            eval_summary = evaluate(state) if evaluate_now else {}
-            summary.update({f"eval/{k}": float(eval_summary.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass", "spl")})
-            summary.update({f"eval/detour_{k}": float(eval_summary.get("detour", {}).get(k, math.nan)) for k in protocol.DETOUR_FIGURES})
+            validation = evaluate(state, "validation") if evaluate_now else {}
+            summary.update({f"val/{k}": float(validation.get(k, math.nan)) for k in ("success_rate", "collision_rate", "timeout_rate", "ass", "spl")})
+            summary.update({f"val/detour_{k}": float(validation.get("detour", {}).get(k, math.nan)) for k in protocol.DETOUR_FIGURES})
             logger.write(env_steps, summary)
             bar.update(1)
             bar.set_postfix_str(
                 f"{summary['time/env_steps_per_s'] / 1e3:,.0f}k steps/s  return {summary['train/episode_return']:.1f}  "
                 f"success {summary['train/success_rate']:.2f}  bonus share {summary['train/intrinsic_share']:.3f}"
-                + (f"  held-out success {eval_summary['success_rate']:.2f}" if eval_summary else "")
+                + (f"  validation success {validation['success_rate']:.2f}" if validation else "")
             )
-            target_hit = config.eval.target_success and eval_summary and eval_summary["success_rate"] >= config.eval.target_success
+            # the stop reads the validation pairs: stopping on the pairs it reports would pick the luckiest reading
+            target_hit = config.eval.target_success and validation and validation["success_rate"] >= config.eval.target_success
             if target_hit and reached_target_s is None:
                 reached_target_s = time.perf_counter() - t_start
             if last or target_hit or time.perf_counter() - last_save >= config.checkpoint_every_s:
@@ -122,8 +130,9 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
                 last_save = time.perf_counter()
             if target_hit:
                 break
-        if not eval_summary:
-            eval_summary = evaluate(state)
+        if not validation:
+            validation = evaluate(state, "validation")
+        test = evaluate(state, "test") if config.eval.test else None  # read once, for the reported figure
     finally:
         bar.close()
         logger.close()
@@ -139,14 +148,16 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
         "time_to_target_s": reached_target_s,
         # startup: building the env and agent and compiling (or loading) the programs, as far as training waited for it
         "compile": {**counter.summary(), "startup_s": startup_s + waited_s, "cache": compile_cache.active_folder()},
-        "eval": eval_summary,
+        "validation": validation,  # the last evaluation on the validation pairs (the stop's, with target_success)
+        "test": test,  # the test pairs, played once at the end (None with eval.test=false)
         "device": records.device(),
     }
     if primary:
         records.write_json(run_dir / "summary.json", result)
-    detour = eval_summary["detour"]
+    shown, label = (test, "test") if test is not None else (validation, "validation")
+    detour = shown["detour"]
     print(f"done: {result['env_steps']:,} env steps in {result['wall_s']:.0f} s (startup {result['compile']['startup_s']:.0f} s, "
-          f"{counter.hits} of {counter.requests} programs from the cache); held-out success {eval_summary['success_rate']:.3f} "
-          f"collision {eval_summary['collision_rate']:.3f} timeouts {eval_summary['timeouts']} ({eval_summary['episodes']} episodes; "
+          f"{counter.hits} of {counter.requests} programs from the cache); {label} success {shown['success_rate']:.3f} "
+          f"collision {shown['collision_rate']:.3f} timeouts {shown['timeouts']} ({shown['episodes']} {label} episodes; "
           f"on the {detour['episodes']} detour pairs: success {detour['success_rate']:.3f}, timeouts {detour['timeouts']}); logs in {run_dir}")
     return Finished(result, trainer, state)

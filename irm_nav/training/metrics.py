@@ -41,7 +41,8 @@ def summarize_call(metrics: dict) -> dict:
         "reward/external": m["sum/reward_external"] / steps,
         "reward/intrinsic": m["sum/reward_intrinsic"] / steps,
         # the weighted bonus's share of all the reward the critic learns from, by magnitude
-        "train/intrinsic_share": m["sum/reward_intrinsic"] / max(m["sum/reward_external_abs"] + m["sum/reward_intrinsic"], 1e-12),
+        "train/intrinsic_share": m.get("sum/reward_intrinsic_abs", m["sum/reward_intrinsic"])
+        / max(m["sum/reward_external_abs"] + m.get("sum/reward_intrinsic_abs", m["sum/reward_intrinsic"]), 1e-12),
         "updates": m["count/updates"],
     }
     out.update({k.removeprefix("update/"): v for k, v in m.items() if k.startswith("update/")})

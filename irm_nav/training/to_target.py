@@ -1,15 +1,14 @@
-"""Time to result: train to a target held-out success, per seed, and test the result.
+"""Time to result: train to a target validation success, per seed, and test the result.
 
-For each seed, the training loop trains with evaluations every `eval.every_calls` on a
-validation set (`VALIDATION_SEED`'s start/goal pairs, `eval.episodes` of them) and
-stops at the first evaluation whose success reaches the target. Stopping on the test pairs
-themselves would pick the luckiest evaluation; on a separate validation set it does not, so
-the policy it stops at is then tested on the usual test set (eval_seed's pairs,
-`test_episodes` of them, as `python -m experiments.evaluate` does). Per seed: wall-clock to the
-target with and without the startup (env, compiling or loading the programs), env steps
-and gradient updates used, and the test's SR / CR / timeouts. The headline is the median
-over the seeds. A seed that never reaches the target within its budget counts as not
-reached (its time is the whole run's, reported as such).
+For each seed, the training loop (irm_nav.training.loop) evaluates on the validation pairs
+every `eval.every_calls` and stops at the first evaluation whose success reaches
+`eval.target_success`; the policy it stops at is then played once on the test pairs. The
+stop never reads the test pairs: stopping on the pairs it reports would report the luckiest
+reading. Per seed: wall-clock to the target with and without the startup (env, compiling or
+loading the programs), env steps and gradient updates used, the validation reading that
+stopped it and the test's SR / CR / timeouts. The headline is the median over the seeds. A
+seed that never reaches the target within its budget counts as not reached (its time is the
+whole run's, reported as such).
 """
 
 from __future__ import annotations
@@ -18,25 +17,17 @@ import statistics
 import time
 from pathlib import Path
 
-import jax
-
 from irm_nav import records
 from irm_nav.typed_config import replace_checked
 from irm_nav.training.config import TrainConfig, config_to_json
 from irm_nav.training.loop import run
-from irm_nav.training.trainer import make_evaluate, make_test_set, summarize_test
-
-VALIDATION_SEED = 3_000_017  # a third seed: neither training's nor the test pairs'
 
 
-def measure_seed(config: TrainConfig, out: Path, test_episodes: int, progress: bool = True) -> dict:
-    """Trains one seed to `config.eval.target_success` on the validation pairs, tests the
+def measure_seed(config: TrainConfig, out: Path, progress: bool = True) -> dict:
+    """Trains one seed to `config.eval.target_success` on the validation pairs and tests the
     policy it stopped at on the test pairs; one row."""
-    test_seed = config.eval.seed
-    result, trainer, state = run(replace_checked(config, **{"eval.seed": VALIDATION_SEED}), out=out, progress=progress)
-    trainer = trainer._replace(config=replace_checked(config, eval={"seed": test_seed, "episodes": test_episodes}))
-    test_set = make_test_set(trainer)
-    test = summarize_test(jax.device_get(make_evaluate(trainer, test_set)(state)), test_set)
+    result = run(config, out=out, progress=progress).summary
+    test = result["test"]
     reached = result["time_to_target_s"] is not None
     startup = result["compile"]["startup_s"]
     return {
@@ -49,21 +40,22 @@ def measure_seed(config: TrainConfig, out: Path, test_episodes: int, progress: b
         "programs_from_cache": result["compile"]["from_cache"],
         "env_steps": result["env_steps"],
         "updates": result["updates"],
-        "validation_success": result["eval"]["success_rate"],
+        "validation_success": result["validation"]["success_rate"],
         "test": {k: test[k] for k in ("episodes", "success_rate", "collision_rate", "timeouts", "successes", "collisions")},
         "test_detour": {k: test["detour"][k] for k in ("episodes", "success_rate", "timeouts")},
     }
 
 
-def measure(config: TrainConfig, seeds: int, out: Path, test_episodes: int = 1000, progress: bool = True) -> dict:
+def measure(config: TrainConfig, seeds: int, out: Path, progress: bool = True) -> dict:
     """Every seed's row and the medians; written to out/time_to_result.json as it goes."""
     out = Path(out)
-    result = {"config": config_to_json(config), "target": config.eval.target_success, "validation_seed": VALIDATION_SEED,
-              "test_seed": config.eval.seed, "test_episodes": test_episodes, "device": records.device(), "versions": records.versions(),
-              "seeds": []}
+    e = config.eval
+    result = {"config": config_to_json(config), "target": e.target_success, "validation_seed": e.validation_seed,
+              "validation_episodes": e.validation_episodes, "test_seed": e.seed, "test_episodes": e.episodes,
+              "device": records.device(), "versions": records.versions(), "seeds": []}
     t0 = time.perf_counter()
     for seed in range(config.seed, config.seed + seeds):
-        result["seeds"].append(measure_seed(replace_checked(config, seed=seed), out / "runs", test_episodes, progress))
+        result["seeds"].append(measure_seed(replace_checked(config, seed=seed), out / "runs", progress))
         result["median"] = medians(result["seeds"])
         result["total_s"] = time.perf_counter() - t0
         records.write_json(out / "time_to_result.json", result)
@@ -90,7 +82,7 @@ def medians(rows: list[dict]) -> dict:
 
 
 def table(result: dict) -> str:
-    lines = [f"target held-out success {result['target']:.2f} (validation pairs of seed {result['validation_seed']}); "
+    lines = [f"target validation success {result['target']:.2f} ({result['validation_episodes']} pairs of seed {result['validation_seed']}); "
              f"test: {result['test_episodes']} pairs of seed {result['test_seed']}; {result['device']}",
              "| seed | reached | time to target (s) | without startup (s) | startup (s) | env steps | updates | test SR | CR | timeouts |",
              "|---|---|---|---|---|---|---|---|---|---|"]

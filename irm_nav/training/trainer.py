@@ -68,15 +68,28 @@ def device_trainer(config: TrainConfig, env: envs.NavEnv | None = None, axis_nam
     return Trainer(config, env, agent, init, interval, train, num_calls)
 
 
-def make_test_set(trainer: Trainer, env: envs.NavEnv | None = None) -> TestSet:
-    """The held-out test set of the config (eval.seed, eval.episodes, eval.pairs,
-    eval.detour_ratio) in `env` (default: the trainer's), with shortest paths and detour pairs."""
+def make_test_set(trainer: Trainer, env: envs.NavEnv | None = None, which: str = "test") -> TestSet:
+    """The held-out pairs of the config in `env` (default: the trainer's), with shortest
+    paths and detour pairs: which="test" (eval.seed, eval.episodes) or "validation"
+    (eval.validation_seed, eval.validation_episodes); both follow eval.pairs and eval.detour_ratio."""
     e = trainer.config.eval
-    return protocol.make_test_set(env or trainer.env, e.seed, e.episodes, e.pairs, e.detour_ratio)
+    if which not in SETS:
+        raise ValueError(f"which={which!r}; choose one of: {', '.join(SETS)}")
+    seed, episodes = (e.seed, e.episodes) if which == "test" else (e.validation_seed, e.validation_episodes)
+    return protocol.make_test_set(env or trainer.env, seed, episodes, e.pairs, e.detour_ratio)
+
+
+SETS = ("validation", "test")  # the held-out pair sets, in the order a run reads them
+
+
+def make_player(trainer: Trainer, trace: int = 0):
+    """A jitted (state, keys) -> per-episode arrays: the deterministic policy on the episodes
+    reset from `keys`; one compiled program serves every set of the same size."""
+    return jax.jit(lambda state, keys: protocol.run_episodes(trainer.env, trainer.agent.policy(state), keys, trace))
 
 
 def make_evaluate(trainer: Trainer, test_set: TestSet, trace: int = 0):
-    """A jitted (state) -> per-episode arrays: the deterministic policy on the test set's
+    """A jitted (state) -> per-episode arrays: the deterministic policy on the set's
     episodes (the same pairs at every evaluation); `trace` also records the path of the
     first episodes (`run_episodes`)."""
     return jax.jit(lambda state: protocol.run_episodes(trainer.env, trainer.agent.policy(state), test_set.keys, trace))
