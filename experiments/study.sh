@@ -1,48 +1,63 @@
 #!/usr/bin/env bash
-# The intrinsic-motivation study of docs/RESULTS.md: every part as one sweep command.
-#   experiments/study.sh SCALE PART [WEIGHT]
-#     SCALE   cpu: the cpu preset (16 environments per seed, 64-64 networks, one update of batch 128 per
-#                  4 env steps) for 250k env steps per seed (E1 and E3 150k, the probe 100k), on a 2-core CPU;
-#             gpu: the sweep's GPU sizing (1,024 environments per seed, 12M steps), one H100/H200, in
-#                  calls of at most 10 minutes (BUDGET_S: rerun the same command until it exits 0)
-#     PART    e1: dose-response: sparse reward, static_maze, irm_td3 at five intrinsic weights, paired with weight 0
-#             e2: hard exploration: trap_probe, sparse reward, td3 / icm_td3 / irm_td3 at WEIGHT, 10 seeds
-#             table: Table 1 with the fair arms (td3 at policy_delay 1, ddpg at 2, a3c with one gradient step
-#                    per environment's rollout) and the reference rows; E3 is its td3 / ddpg rows.
-#                    cpu: dense reward; gpu: dense and sparse. Without WEIGHT, the cells without a bonus only.
-#             e3: the update-count control alone, dense reward, at E1's budget, 5 seeds: td3 at
-#                 policy_delay 1 (DDPG's actor updates) and 2, ddpg; gpu: ddpg at 2 as well
-#             reference: the reference policies on every scene (and procedural_maze's held-out mazes)
-#     WEIGHT  the intrinsic weight chosen from e1 (e2 and table)
-#   STEPS=n sets the env steps per seed of e1, e2, e3 and table instead of the scale's
+# The study of docs/RESULTS.md under its protocol (docs/EVALUATION.md, "A study that decides"):
+# every part one sweep command at the CPU scale (the cpu preset: 16 environments per seed, 64-64
+# networks, one update of batch 128 per 4 env steps), whichever machine runs it.
+#   experiments/study.sh PART [SEEDS]
+#     choices (validation pairs only; the test pairs are never played):
+#       pilot     td3 and irm_td3 (share 0.1), static_maze dense, both pair draws (episode, time):
+#                 the per-seed SD of the paired difference and the correlation common draws buy
+#       variants  irm_td3 at share 0.1: the paper's episodic bonus, the centred one, the
+#                 non-episodic one with its own value head; trap_probe and static_maze, sparse
+#       a3c       A3C's learning rate x entropy coefficient, minibatches of 4 whole environments
+#     figures (validation and test pairs; choices read the validation pairs, the figures the test):
+#       e1        dose-response at equal shares: icm_td3 and irm_td3 at shares 0-0.3, static_maze sparse
+#       dense     the primary family on static_maze, dense reward: td3, icm_td3, irm_td3; and Table 1's
+#                 other arms (ddpg, a3c, sac, E3's arms: td3 and ddpg at policy delay 1 and 2 with the
+#                 targets every 2 critic updates), the reference rows
+#       sparse    the primary family on static_maze, sparse reward
+#       trap      the primary family on the trap probe (sparse), the reference rows
+#       reference the reference policies on every scene (and procedural_maze's held-out mazes)
+#     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
+#   OUT=folder (default results/study), BUDGET_S=s (start no program after s seconds; rerun the
+#   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
+#   SHARE=s VARIANT="..." (the bonus chosen on validation, for e1, dense, sparse, trap).
 set -eu
-budget=${BUDGET_S:-0}
-extra=(); [ -n "${REPORT:-}" ] && extra=(--report)  # REPORT=1: rewrite the outputs from the saved cells
-scale=${1:?SCALE cpu|gpu}; part=${2:?PART e1|e2|e3|table|reference}; weight=${3:-}
-out=${OUT:-results/study_$scale}
+part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference}
+out=${OUT:-results/study}
 py=${PYTHON:-python3}
-case $scale in
-  cpu) size=(PRESET=cpu BUDGET_S=$budget EPISODES=1000 learner.expl_noise_decay_steps=200000)
-       steps=250000; e1_steps=150000; probe_steps=100000; rewards=dense; a3c="a3c:a3c.minibatches=16"
-       e3_arms="ddpg,td3,td3:learner.policy_delay=1" ;;
-  gpu) size=(PRESET=gpu BUDGET_S=${BUDGET_S:-480}); steps=12000000; e1_steps=12000000; probe_steps=6000000; rewards=dense,sparse
-       a3c="a3c:a3c.minibatches=10"
-       e3_arms="ddpg,ddpg:learner.policy_delay=2,td3,td3:learner.policy_delay=1" ;;
-  *) echo "SCALE must be cpu or gpu" >&2; exit 2 ;;
-esac
-if [ -n "${STEPS:-}" ]; then steps=$STEPS; e1_steps=$STEPS; probe_steps=$STEPS; fi
-bonus=""
-[ -n "$weight" ] && bonus=",icm_td3:intrinsic.weight=$weight,irm_td3:intrinsic.weight=$weight"
+extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
+share=${SHARE:-0.1}
+variant=${VARIANT:-}  # e.g. "intrinsic.centred=true"
+common=(PRESET=cpu EPISODES=1000 eval.validation_episodes=1000 BUDGET_S=${BUDGET_S:-0} agent.expl_noise_decay_steps=200000 "${extra[@]}")
+bonus="intrinsic.share=$share${variant:+;$variant}"
+arms="td3,icm_td3:$bonus,irm_td3:$bonus"
+sweep() { "$py" -m experiments.sweep OUT="$out" "${common[@]}" "$@"; }
 case $part in
-  e1) "$py" -m experiments.sweep "${extra[@]}" NAME=e1 OUT="$out" "${size[@]}" STEPS=$e1_steps METHODS=irm_td3 REWARDS=sparse SEEDS=5 \
-        "intrinsic.weight=0|0.3|1|3|10" PAIR_WITH=irm_td3:intrinsic.weight=0 ;;
-  e2) "$py" -m experiments.sweep "${extra[@]}" NAME=e2 OUT="$out" "${size[@]}" STEPS=$probe_steps SCENES=trap_probe REWARDS=sparse SEEDS=10 \
-        METHODS="td3${bonus:?e2 needs WEIGHT},planner,dwa,random" PAIR_WITH=td3 ;;
-  table) "$py" -m experiments.sweep "${extra[@]}" NAME=table1 OUT="$out" "${size[@]}" STEPS=$steps REWARDS=$rewards SEEDS=5 \
-        METHODS="ddpg,ddpg:learner.policy_delay=2,$a3c,td3,td3:learner.policy_delay=1$bonus,planner,dwa,random" PAIR_WITH=td3 ;;
-  e3) "$py" -m experiments.sweep "${extra[@]}" NAME=e3 OUT="$out" "${size[@]}" STEPS=$e1_steps REWARDS=dense SEEDS=5 \
-        METHODS="$e3_arms" PAIR_WITH=td3 ;;
-  reference) "$py" -m experiments.sweep "${extra[@]}" NAME=reference OUT="$out" "${size[@]}" METHODS=planner,dwa,random REWARDS=dense SEEDS=5 \
-        SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze EVAL_SCENES=procedural_maze:test ;;
-  *) echo "PART must be e1, e2, e3, table or reference" >&2; exit 2 ;;
+  pilot)
+    for draws in episode time; do
+      sweep NAME=pilot_$draws SETS=validation STEPS=240000 SEEDS=${2:-12} REWARDS=dense METHODS="td3,irm_td3:intrinsic.share=0.1" \
+        pair_draws=$draws PAIR_WITH=td3 TRACE=0
+    done ;;
+  variants)
+    v="irm_td3:intrinsic.share=0.1,irm_td3:intrinsic.share=0.1;intrinsic.centred=true"
+    v="$v,irm_td3:intrinsic.share=0.1;intrinsic.episodic=false;intrinsic.value=separate"
+    sweep NAME=variants_trap SETS=validation STEPS=100000 SEEDS=${2:-10} SCENES=trap_probe REWARDS=sparse METHODS="td3,$v" PAIR_WITH=td3 TRACE=0
+    sweep NAME=variants_maze SETS=validation STEPS=150000 SEEDS=${2:-10} REWARDS=sparse METHODS="td3,$v" PAIR_WITH=td3 TRACE=0 ;;
+  a3c)
+    sweep NAME=a3c_grid SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="a3c:agent.minibatches=4" \
+      "agent.lr=0.0003|0.001|0.003" "agent.entropy_coef=0|0.01|0.03" PAIR_WITH=a3c TRACE=0 ;;
+  e1)
+    sweep NAME=e1 STEPS=150000 SEEDS=${2:-10} REWARDS=sparse METHODS="icm_td3${variant:+:$variant},irm_td3${variant:+:$variant}" \
+      intrinsic.weight=0 "intrinsic.share=0|0.03|0.1|0.3" PAIR_WITH="irm_td3:intrinsic.share=0" TRACE=0 ;;
+  dense)
+    e3="td3:agent.policy_delay=1,ddpg:agent.target_every=2,ddpg:agent.policy_delay=2;agent.target_every=2"
+    sweep NAME=dense STEPS=240000 SEEDS=${2:-28} REWARDS=dense METHODS="$arms,ddpg,a3c,sac,$e3,planner,dwa,random" PAIR_WITH=td3 ;;
+  sparse)
+    sweep NAME=sparse STEPS=240000 SEEDS=${2:-28} REWARDS=sparse METHODS="$arms" PAIR_WITH=td3 ;;
+  trap)
+    sweep NAME=trap STEPS=100000 SEEDS=${2:-28} SCENES=trap_probe REWARDS=sparse METHODS="$arms,planner,dwa,random" PAIR_WITH=td3 ;;
+  reference)
+    sweep NAME=reference METHODS=planner,dwa,random REWARDS=dense SEEDS=5 SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze,trap_probe \
+      EVAL_SCENES=procedural_maze:test ;;
+  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap or reference" >&2; exit 2 ;;
 esac

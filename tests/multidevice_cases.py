@@ -91,13 +91,13 @@ def test_runs_split_over_devices_equal_the_vmapped_runs_on_one():
     evaluate = lambda state: state.learner.actor
     results = {}
     for devices in (DEVICES, 1):
-        runs = distributed.compile_runs(trainer, evaluate, keys, hypers, devices)
+        runs = distributed.compile_runs(trainer, {"test": evaluate}, keys, hypers, devices)
         state = runs.init(keys, hypers)
         curves = []
         for _ in range(trainer.num_calls):
             state, metrics = runs.interval(state)
             curves.append(jax.device_get(metrics))
-        results[devices] = (state, curves, jax.device_get(runs.evaluate(state)))
+        results[devices] = (state, curves, jax.device_get(runs.evaluate["test"](state)))
     (split, split_curves, split_actor), (alone, curves, actor) = results[DEVICES], results[1]
     assert split.env_steps.shape == (DEVICES,) and split.env_steps.sharding.spec == P(distributed.RUNS)  # padded to 4, one run per device
     assert alone.env_steps.shape == (3,)

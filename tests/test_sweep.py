@@ -7,6 +7,7 @@ import threading
 
 import pytest
 
+from irm_nav import agents
 from irm_nav import records
 from irm_nav.sweep import local, plan, report, store
 from experiments import sweep
@@ -33,7 +34,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
     assert first[0].config.total_env_steps == plan.QUICK_SIZING["total_env_steps"]
     assert plan.seeds_of(config, first[0].config) == [0, 1]
     gpu = plan.plan(sweep.parse_args([])[0])
-    assert len(gpu) == 10 and gpu[0][0].config.num_envs == 1024  # 5 methods x dense, sparse
+    assert len(gpu) == 2 * len(agents.names()) and gpu[0][0].config.num_envs == 1024  # every registered method x dense, sparse
 
 
 @pytest.mark.parametrize(

@@ -43,7 +43,7 @@ PATH_FIELDS = ("kind", "anchor_x", "anchor_y", "angle", "extent", "speed", "phas
 
 @dataclasses.dataclass(frozen=True)
 class DynamicObstaclesConfig(NavConfig):
-    scene: str = "dynamic_obstacles"
+    mjcf: str = "dynamic_obstacles"
     num_obstacles: tuple[int, ...] = (4, 8)  # (min, max) obstacles moving in an episode, uniform; the scene has 8
     obstacle_speed: tuple[float, ...] = (0.1, 0.5)  # m/s, (min, max), uniform per obstacle
     loop_fraction: float = 0.5  # chance that a path is a circular loop, else straight back and forth

@@ -36,7 +36,7 @@ _WALL_HEIGHT = 0.5  # m, as the arena's walls
 
 @dataclasses.dataclass(frozen=True)
 class ProceduralMazeConfig(NavConfig):
-    scene: str = "procedural_maze"
+    mjcf: str = "procedural_maze"
     maze_cells: int = 5  # cells per side of the square grid over the arena (2 m cells in 10 m)
     maze_loops: float = 0.15  # chance that each inner wall the spanning tree leaves is removed, opening loops
     layout_seed: int = 0  # seed of both pools of layouts

@@ -29,6 +29,7 @@ from jax import numpy as jp
 from irm_nav import envs, records
 from irm_nav.evaluation import baselines
 from irm_nav.training import distributed
+from irm_nav.evaluation.geodesic import FreeSpaceGrid
 from irm_nav.evaluation.protocol import TestSet
 from irm_nav.sweep.plan import Cell, SweepConfig, seeds_of
 from irm_nav.training.config import config_to_json
@@ -69,14 +70,17 @@ class TestSets:
     compile on a worker thread)."""
 
     def __init__(self):
-        self._sets, self._lock = {}, threading.Lock()
+        self._sets, self._grids, self._lock = {}, {}, threading.Lock()
 
     def get(self, spec: str, trainer: Trainer, env: envs.NavEnv, which: str = "test") -> TestSet:
         cfg = trainer.config
-        key = (spec, json.dumps(records.jsonable(dataclasses.asdict(env.config))), cfg.eval, which)
+        scene = (spec, json.dumps(records.jsonable(dataclasses.asdict(env.config))))
+        key = (*scene, cfg.eval, which)
         with self._lock:
             if key not in self._sets:
-                self._sets[key] = make_test_set(trainer, env, which)
+                if scene not in self._grids:  # one shortest-path grid serves every set of a scene
+                    self._grids[scene] = FreeSpaceGrid(env)
+                self._sets[key] = make_test_set(trainer, env, which, self._grids[scene])
             return self._sets[key]
 
 
@@ -134,8 +138,8 @@ def run_program(sweep: SweepConfig, cells: list[Cell], compiled: Program, label:
     episodes, test_set, per_run = played[shown], compiled.sets[shown], per_set[shown]
     other_scenes = {}
     for spec, env, there, test in compiled.other_scenes:
-        played = jax.device_get(test(state))
-        other_scenes[spec] = [summarize_test(jax.tree.map(itemgetter(r), played), there) for r in range(runs)]
+        elsewhere = jax.device_get(test(state))
+        other_scenes[spec] = [summarize_test(jax.tree.map(itemgetter(r), elsewhere), there) for r in range(runs)]
     t3 = time.perf_counter()
 
     program = {

@@ -218,7 +218,8 @@ def _bonus_share(cell: dict, i: int, first: bool):
     shares = curves.get("intrinsic_share")
     if not shares:
         return None
-    agent = cell["config"].get("agent", cell["config"].get("learner", {}))
+    config = cell.get("config", {})
+    agent = config.get("agent", config.get("learner", {}))
     starts = agent.get("learning_starts", 0)
     calls = np.asarray(shares[i], float)[np.asarray(curves["env_steps"]) > starts]
     if not len(calls):

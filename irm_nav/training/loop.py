@@ -14,6 +14,7 @@ import jax
 from irm_nav import records
 from irm_nav.training import compile_cache
 from irm_nav.evaluation import protocol
+from irm_nav.evaluation.geodesic import FreeSpaceGrid
 from irm_nav.training import multihost
 from irm_nav.training.checkpoint import Checkpointer, load_config, save_config
 from irm_nav.training.compile_cache import CompileCounter
@@ -74,7 +75,8 @@ def run(config: TrainConfig, out: str | Path = "runs", name: str | None = None, 
     sets = [s for s in SETS if s == "validation" or config.eval.test]
 
     def prepare_sets(specs):  # the held-out pairs' shortest paths and the program that plays them, while training starts
-        pairs = {which: make_test_set(trainer, which=which) for which in sets}
+        grid = FreeSpaceGrid(trainer.env)  # one shortest-path grid serves both sets
+        pairs = {which: make_test_set(trainer, which=which, grid=grid) for which in sets}
         player, programs = make_player(trainer), {}
         for which, test_set in pairs.items():
             shape = test_set.keys.shape

@@ -68,15 +68,16 @@ def device_trainer(config: TrainConfig, env: envs.NavEnv | None = None, axis_nam
     return Trainer(config, env, agent, init, interval, train, num_calls)
 
 
-def make_test_set(trainer: Trainer, env: envs.NavEnv | None = None, which: str = "test") -> TestSet:
+def make_test_set(trainer: Trainer, env: envs.NavEnv | None = None, which: str = "test", grid=None) -> TestSet:
     """The held-out pairs of the config in `env` (default: the trainer's), with shortest
     paths and detour pairs: which="test" (eval.seed, eval.episodes) or "validation"
-    (eval.validation_seed, eval.validation_episodes); both follow eval.pairs and eval.detour_ratio."""
+    (eval.validation_seed, eval.validation_episodes); both follow eval.pairs and eval.detour_ratio.
+    `grid`: the env's free-space grid, if built already (one serves every set of an env)."""
     e = trainer.config.eval
     if which not in SETS:
         raise ValueError(f"which={which!r}; choose one of: {', '.join(SETS)}")
     seed, episodes = (e.seed, e.episodes) if which == "test" else (e.validation_seed, e.validation_episodes)
-    return protocol.make_test_set(env or trainer.env, seed, episodes, e.pairs, e.detour_ratio)
+    return protocol.make_test_set(env or trainer.env, seed, episodes, e.pairs, e.detour_ratio, grid)
 
 
 SETS = ("validation", "test")  # the held-out pair sets, in the order a run reads them

@@ -1,0 +1,132 @@
+"""`python -m experiments.analyze`: the study's analyses, from its saved cells.
+
+    python -m experiments.analyze family [STUDY=results/study] [OUT=<STUDY>/family]
+    python -m experiments.analyze power [STUDY=results/study] [DELTA=0.05]
+    python -m experiments.analyze choose SWEEP=results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
+
+family   the pre-registered family of primary comparisons (irm_nav/evaluation/family.py) on
+         the test pairs of the sweeps dense, sparse and trap: Holm-corrected, TOST, exact
+         tests; writes family.json and family.md
+power    from the pilot sweeps (pilot_episode, pilot_time; validation pairs): per pair-draw
+         mode the per-seed SD of the paired success-rate difference td3 - irm_td3, the
+         correlation of the arms over the seeds, and the seeds that detect DELTA at 80 %
+         power (two-sided, at alpha 0.05 and at the family's smallest Holm level)
+choose   a choice, read from the validation pairs only: the cells of SWEEP ranked by their
+         mean over seeds of BY (the test pairs are never read, even where played)
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from irm_nav import cli, records
+from irm_nav.evaluation import family, stats
+from irm_nav.typed_config import ConfigError, coerce
+
+COMMAND = cli.Command(
+    usage="python -m experiments.analyze family|power|choose [STUDY=results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [OUT=...]",
+    doc=__doc__,
+    options={"STUDY": cli.Option("the study's folder of sweeps (default results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
+             "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
+             "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family writes")},
+    flags={"family": "the pre-registered family", "power": "the pilot's power analysis", "choose": "a choice on validation pairs"},
+)
+
+
+def cells_of(folder: Path) -> list[dict]:
+    paths = sorted((folder / "cells").glob("*.json"))
+    if not paths:
+        raise FileNotFoundError(f"no cells in {folder / 'cells'}: run its part of experiments/study.sh first")
+    return [json.loads(p.read_text()) for p in paths]
+
+
+def validation_figures(cell: dict) -> list[dict]:
+    """A cell's per-seed figures on the validation pairs (where a sweep played both sets, its
+    `validation` record; a validation-only sweep's `per_seed`)."""
+    if "validation" in cell:
+        return cell["validation"]["per_seed"]
+    if cell.get("pair_set") == "validation":
+        return cell["per_seed"]
+    raise ValueError(f"cell {cell['id']} has no validation figures (it predates the validation pairs)")
+
+
+def figure(summary: dict, by: str) -> float:
+    return float(summary["detour"][by.removeprefix("detour_")]) if by.startswith("detour_") else float(summary[by])
+
+
+def choose(folder: Path, by: str = "success_rate") -> list[tuple[str, float, int]]:
+    """(cell id, mean of `by` over its seeds on the validation pairs, seeds), best first
+    (timeouts and collisions: lowest first)."""
+    rows = []
+    for cell in cells_of(folder):
+        if cell.get("reference_policy"):
+            continue
+        values = [figure(s, by) for s in validation_figures(cell)]
+        rows.append((cell["id"], float(np.mean(values)), len(values)))
+    lower_is_better = "timeout" in by or "collision" in by
+    return sorted(rows, key=lambda r: r[1] if lower_is_better else -r[1])
+
+
+def power(study: Path, delta: float) -> dict:
+    out = {"delta": delta, "smallest_holm_alpha": family.ALPHA / len(family.PRIMARY), "modes": {}}
+    for draws in ("episode", "time"):
+        folder = study / f"pilot_{draws}"
+        if not (folder / "cells").is_dir():
+            continue
+        cells = cells_of(folder)
+        by_method = {c["method"]: c for c in cells}
+        td3, irm = by_method["td3"], by_method["irm_td3"]
+        sr = lambda cell: dict(zip(cell["seeds"], (s["success_rate"] for s in validation_figures(cell))))
+        a, b = sr(irm), sr(td3)
+        seeds = sorted(set(a) & set(b))
+        c = stats.paired_t([a[s] for s in seeds], [b[s] for s in seeds])
+        out["modes"][draws] = {
+            "seeds": c.n, "sd_difference": c.sd, "correlation": c.correlation, "mean_difference": c.mean,
+            "sd_td3": float(np.std([b[s] for s in seeds], ddof=1)), "sd_irm_td3": float(np.std([a[s] for s in seeds], ddof=1)),
+            "seeds_for_delta": stats.seeds_for_power(c.sd, delta),
+            "seeds_for_delta_at_smallest_holm_alpha": stats.seeds_for_power(c.sd, delta, alpha=out["smallest_holm_alpha"]),
+        }
+    if not out["modes"]:
+        raise FileNotFoundError(f"no pilot sweeps in {study}: run experiments/study.sh pilot first")
+    return out
+
+
+def main(argv: list[str]):
+    def analyze(parsed: cli.Parsed):
+        which = [f for f in ("family", "power", "choose") if f"--{f}" in parsed.flags]
+        o = parsed.options
+        study = Path(o.get("STUDY", "results/study"))
+        if which == ["family"]:
+            cells = [c for name in ("dense", "sparse", "trap") for c in cells_of(study / name)]
+            result = family.analyse(cells)
+            folder = Path(o.get("OUT", study / "family"))
+            records.write_json(folder / "family.json", {**result, "versions": records.versions()})
+            text = family.markdown(result)
+            records.write_text(folder / "family.md", text)
+            print(text)
+            return result
+        if which == ["power"]:
+            result = power(study, coerce("DELTA", o.get("DELTA", "0.05"), float))
+            print(json.dumps(result, indent=1))
+            records.write_json(study / "power.json", result)
+            return result
+        if which == ["choose"]:
+            if "SWEEP" not in o:
+                raise ConfigError("choose needs SWEEP=<a sweep folder>")
+            rows = choose(Path(o["SWEEP"]), o.get("BY", "success_rate"))
+            print(f"validation pairs, mean {o.get('BY', 'success_rate')} over seeds, best first:")
+            for cell, value, n in rows:
+                print(f"  {value:.4f}  ({n} seeds)  {cell}")
+            return rows
+        raise ConfigError("give one of: family, power, choose")
+
+    argv = [f"--{a}" if a in ("family", "power", "choose") else a for a in argv]
+    return cli.run(COMMAND, argv, analyze)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

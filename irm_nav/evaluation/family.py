@@ -1,0 +1,117 @@
+"""The pre-registered analysis of the study (docs/RESULTS.md, "Pre-registered analysis"): its
+family of primary comparisons, Holm-corrected as one family, with an equivalence test (TOST)
+where the text would say "ties", and an exact test for the trap probe's all-or-nothing seeds.
+
+`PRIMARY` names the family before any of its runs: 3 comparisons (IRM+TD3 vs TD3, ICM+TD3
+vs TD3, IRM+TD3 vs ICM+TD3) x 5 outcomes (success rate and detour-pair timeouts on
+static_maze with the dense and the sparse reward; the share of seeds that learn the trap
+probe) = 15 tests. `analyse(cells)` reads the cells' test pairs (`per_seed`) only and returns
+every test with its raw and Holm-adjusted p, its interval, the TOST verdict and the words
+the text may use: "differs" (Holm-rejected), "equivalent within +-margin" (TOST rejected,
+Holm-corrected over the same family) or "not resolved".
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from irm_nav.evaluation import stats
+
+ALPHA = 0.05
+LEARNED = 0.05  # a trap-probe seed has learned when its test success rate reaches this (50 of 1,000 episodes)
+
+
+class Outcome(NamedTuple):
+    name: str
+    scene: str
+    reward_mode: str
+    figure: str  # per_seed key: success_rate, detour_timeouts, or learned (success_rate >= LEARNED)
+    margin: float | None  # the TOST margin, in the figure's units; None: no equivalence test (binary)
+    test: str  # paired_t or mcnemar
+
+
+OUTCOMES = (
+    Outcome("dense SR", "static_maze", "dense", "success_rate", 0.05, "paired_t"),
+    Outcome("dense detour timeouts", "static_maze", "dense", "detour_timeouts", 16.0, "paired_t"),
+    Outcome("sparse SR", "static_maze", "sparse", "success_rate", 0.05, "paired_t"),
+    Outcome("sparse detour timeouts", "static_maze", "sparse", "detour_timeouts", 16.0, "paired_t"),
+    Outcome("trap seeds that learn", "trap_probe", "sparse", "learned", None, "mcnemar"),
+)
+COMPARISONS = (("irm_td3", "td3"), ("icm_td3", "td3"), ("irm_td3", "icm_td3"))
+PRIMARY = tuple((a, b, outcome) for outcome in OUTCOMES for a, b in COMPARISONS)
+
+
+def seed_values(cell: dict, figure: str) -> dict[int, float]:
+    """seed -> the figure on the cell's test pairs."""
+    if cell.get("pair_set", "test") != "test":
+        raise ValueError(f"cell {cell['id']} holds {cell['pair_set']} figures; the analysis reads the test pairs")
+    out = {}
+    for seed, summary in zip(cell["seeds"], cell["per_seed"]):
+        if figure == "learned":
+            out[seed] = float(summary["success_rate"] >= LEARNED)
+        elif figure == "detour_timeouts":
+            out[seed] = float(summary["detour"]["timeouts"])
+        else:
+            out[seed] = float(summary[figure])
+    return out
+
+
+def find(cells: list[dict], method: str, scene: str, reward_mode: str) -> dict:
+    """The one cell of `method` (its primary arm: no list values other than its bonus) in the setting."""
+    matches = [c for c in cells if c["method"] == method and c["scene"] == scene and c["reward_mode"] == reward_mode and not c.get("reference_policy")]
+    if len(matches) != 1:
+        raise ValueError(f"{len(matches)} cells of {method} on {scene} ({reward_mode}); the family needs one")
+    return matches[0]
+
+
+def analyse(cells: list[dict], alpha: float = ALPHA) -> dict:
+    """Every test of the family: per test its comparison, n, estimate, interval, raw p, the
+    TOST p where it has a margin; then Holm over the family for the differences and for
+    the equivalences, and the verdict."""
+    rows = []
+    for a, b, outcome in PRIMARY:
+        x, y = (seed_values(find(cells, m, outcome.scene, outcome.reward_mode), outcome.figure) for m in (a, b))
+        seeds = sorted(set(x) & set(y))
+        xa, ya = np.array([x[s] for s in seeds]), np.array([y[s] for s in seeds])
+        row = {"comparison": f"{a} - {b}", "outcome": outcome.name, "seeds": len(seeds), "mean_a": float(np.mean(xa)), "mean_b": float(np.mean(ya))}
+        if outcome.test == "mcnemar":
+            row.update(estimate=float(np.mean(xa) - np.mean(ya)), ci=None, p=stats.mcnemar_exact(xa, ya),
+                       learned=(int(xa.sum()), int(ya.sum())), fisher_p=stats.fisher_exact(int(xa.sum()), len(xa), int(ya.sum()), len(ya)))
+        else:
+            c = stats.paired_t(xa, ya)
+            row.update(estimate=c.mean, ci=list(c.ci), p=c.p, sd=c.sd, correlation=c.correlation)
+        if outcome.margin is not None:
+            e = stats.tost(xa, ya, outcome.margin, alpha)
+            row.update(margin=outcome.margin, tost_p=e.p, tost_ci=list(e.ci))
+        rows.append(row)
+    key = lambda r: f"{r['comparison']} | {r['outcome']}"
+    differences = stats.holm({key(r): r["p"] for r in rows}, alpha)
+    equivalences = stats.holm({key(r): r["tost_p"] for r in rows if "tost_p" in r}, alpha)
+    for r in rows:
+        r["p_holm"], r["differs"] = differences[key(r)]["p_holm"], differences[key(r)]["rejected"]
+        if "tost_p" in r:
+            r["tost_p_holm"], r["equivalent"] = equivalences[key(r)]["p_holm"], equivalences[key(r)]["rejected"]
+        r["verdict"] = ("differs" if r["differs"] else f"equivalent within +-{_margin_text(r)}" if r.get("equivalent") else "not resolved")
+    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": rows}
+
+
+def _margin_text(row: dict) -> str:
+    return f"{100 * row['margin']:.0f} points" if row["outcome"].endswith("SR") else f"{row['margin']:.0f} pairs"
+
+
+def markdown(result: dict) -> str:
+    """The family as a table: estimate [95 % interval], raw and Holm p, TOST, verdict."""
+    lines = [f"Pre-registered family: {result['family_size']} tests, Holm-corrected at alpha {result['alpha']} (differences) and, "
+             f"separately, for the equivalence tests (TOST); test pairs; a trap-probe seed has learned at test SR >= {100 * result['learned_threshold']:.0f} %.", "",
+             "| comparison | outcome | seeds | A | B | A - B [95 % CI] | p | p (Holm) | TOST p (Holm) | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in result["tests"]:
+        scale = 100.0 if r["outcome"].endswith("SR") or r["outcome"].startswith("trap") else 1.0
+        fmt = lambda v: f"{scale * v:+.1f}"
+        ci = f" [{fmt(r['ci'][0])}, {fmt(r['ci'][1])}]" if r.get("ci") else f" ({r['learned'][0]} vs {r['learned'][1]} seeds, McNemar exact)"
+        tost = f"{r['tost_p_holm']:.3g}" if "tost_p_holm" in r else "-"
+        lines.append(f"| {r['comparison']} | {r['outcome']} | {r['seeds']} | {scale * r['mean_a']:.1f} | {scale * r['mean_b']:.1f} | {fmt(r['estimate'])}{ci} | "
+                     f"{r['p']:.3g} | {r['p_holm']:.3g} | {tost} | {r['verdict']} |")
+    return "\n".join(lines) + "\n"
