@@ -1,8 +1,8 @@
 """`python -m experiments.evaluate`: a trained run, or a reference policy, on the paper's test protocol.
 
     python -m experiments.evaluate RUN=runs/static_maze-irm_td3-s0 [ALGO=irm_td3] [ENV=static_maze]
-        [SCENE=<the run's env>] [EPISODES=1000] [EVAL_SEED=<the run's>] [PAIRS=all|detour]
-        [DETOUR_RATIO=1.3] [STEP=<latest>] [OUT=<RUN>/eval.json]
+        [SCENE=<the run's env>] [SET=test|validation] [EPISODES=1000] [EVAL_SEED=<the run's>] [PAIRS=all|detour]
+        [DETOUR_RATIO=1.3] [STEP=<latest>] [OUT=<RUN>/eval.json] [EPISODES_OUT=<file>.csv] [env.field=value ...]
     python -m experiments.evaluate POLICY=planner|dwa|random ENV=static_maze [SCENE=...] [EPISODES=1000]
         [EVAL_SEED=2000003] [PAIRS=all|detour] [DETOUR_RATIO=1.3] [SEED=0] [OUT=results/reference/<scene>-<policy>.json]
 
@@ -13,11 +13,16 @@ protocol and figures; SEED draws the random policy's actions.
 RUN is a folder written by `python -m irm_nav.train` (`make train`): config.json and
 checkpoints/. The protocol is the paper's: EPISODES test episodes (1000), all vmapped, on
 start/goal pairs drawn from EVAL_SEED, by default the run's `eval_seed`, which training
-never draws from; each runs until goal, collision or the env's `max_steps` (300), with the
-deterministic policy (no exploration noise). ALGO and ENV, when given, must match the run,
-a guard against evaluating the wrong one. SCENE tests the policy in another scene than it
-trained in: a registered name, or name:layouts for a pool of layouts (`procedural_maze:test`,
-the held-out mazes); it keeps the run's env fields that the scene has (the observation's).
+never draws from (SET=validation plays the validation pairs instead, for a choice); each
+runs until goal, collision or the env's `max_steps` (300), with the deterministic policy (no
+exploration noise). ALGO and ENV, when given, must match the run, a guard against
+evaluating the wrong one. SCENE tests the policy in another scene than it trained in: a
+registered name, or name:layouts for a pool of layouts (`procedural_maze:test`, the held-out
+mazes); it keeps the run's env fields that the scene has (the observation's). env.* fields
+change the env the policy plays in (`env.dynamics=wheeled`, `env.lidar_noise_std=0.05`): the
+policy is loaded apart from the training state (irm_nav.training.runs.load_policy).
+EPISODES_OUT writes one row per episode (its pair's start, yaw, goal and layout, the outcome,
+steps and path length), so that another simulator can be compared pair by pair.
 eval.json holds every figure of `irm_nav.evaluation.protocol.METRICS` with its 95 % interval, the
 counts, the shortest-path grid used for SPL, the config, the checkpoint step, package
 versions and timings.
@@ -28,9 +33,11 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+import typing
 from pathlib import Path
 
 import jax
+import numpy as np
 
 from irm_nav import cli, envs, records
 from irm_nav.evaluation import baselines
@@ -38,9 +45,9 @@ from irm_nav.training import compile_cache
 from irm_nav.evaluation import protocol
 from irm_nav.typed_config import ConfigError, coerce
 from irm_nav.evaluation.protocol import format_table
-from irm_nav.training.runs import load_run
-from irm_nav.training.config import config_to_json, make_config
-from irm_nav.training.trainer import Trainer, make_env, make_evaluate, make_test_set, summarize_test
+from irm_nav.training.runs import load_policy
+from irm_nav.training.config import TrainConfig, config_to_json, make_config
+from irm_nav.training.trainer import make_env, summarize_test
 
 COMMAND = cli.Command(
     usage="python -m experiments.evaluate RUN=<run folder> | POLICY=planner|dwa|random [ENV=...] [EPISODES=1000] [...]",
@@ -51,6 +58,7 @@ COMMAND = cli.Command(
         "ALGO": cli.Option("with RUN: the algorithm the run must have"),
         "ENV": cli.Option("with RUN: the env the run must have been trained on; with POLICY: the scene (default static_maze)"),
         "SCENE": cli.Option("test in this scene spec instead (name or name:layouts, e.g. procedural_maze:test)"),
+        "SET": cli.Option("test (default) or validation: the pairs played"),
         "EPISODES": cli.Option("test episodes (default: the run's, or 1000)", "eval.episodes"),
         "EVAL_SEED": cli.Option("the seed of the test pairs (default: the run's, 2000003)", "eval.seed"),
         "PAIRS": cli.Option("all, or detour: test on detour pairs only", "eval.pairs"),
@@ -58,41 +66,60 @@ COMMAND = cli.Command(
         "STEP": cli.Option("with RUN: the checkpoint (default: the latest)"),
         "SEED": cli.Option("with POLICY=random: the seed of its actions"),
         "OUT": cli.Option("the JSON written (default RUN/eval.json, or results/reference/<scene>-<policy>.json)"),
+        "EPISODES_OUT": cli.Option("a CSV of every episode: start, yaw, goal, layout, outcome, steps, path length"),
         "CACHE": cli.Option("the persistent compilation cache: a folder, or off"),
     },
+    fields=TrainConfig(),
+    fields_note="env.* and eval.* fields, set by name (the env the policy plays in, the pairs):",
 )
 
 
-def evaluate(trainer: Trainer, state) -> tuple[dict, dict, protocol.TestSet]:
-    """(episodes, summary with SPL and the detour pairs' rates, the test set) of the test protocol."""
-    test_set = make_test_set(trainer)
-    episodes = jax.device_get(make_evaluate(trainer, test_set)(state))
+def evaluate(policy, config, env, which: str = "test") -> tuple[dict, dict, protocol.TestSet]:
+    """(episodes, summary with SPL and the detour pairs' rates, the pairs) of the test protocol:
+    `policy` (obs -> action) in `env` on the pairs of `config` (`which`: test or validation)."""
+    e = config.eval
+    seed, count = (e.seed, e.episodes) if which == "test" else (e.validation_seed, e.validation_episodes)
+    test_set = protocol.make_test_set(env, seed, count, e.pairs, e.detour_ratio)
+    episodes = jax.device_get(jax.jit(lambda keys: protocol.run_episodes(env, policy, keys))(test_set.keys))
     return episodes, summarize_test(episodes, test_set), test_set
 
 
+OUTCOMES = {1: "goal", 2: "collision", 3: "timeout"}
+
+
+def write_episodes(path: Path, episodes: dict, test_set: protocol.TestSet) -> Path:
+    """One CSV row per episode: its pair (start x, y, yaw, goal x, y, layout), outcome, steps, path length."""
+    rows = ["episode,start_x,start_y,start_yaw,goal_x,goal_y,layout,outcome,steps,path_length_m,shortest_path_m,detour"]
+    for i in range(len(test_set.keys)):
+        rows.append(",".join(map(str, (i, *np.round(test_set.start[i], 5), round(float(test_set.yaw[i]), 6), *np.round(test_set.goal[i], 5),
+                                       int(test_set.layout[i]), OUTCOMES.get(int(episodes["outcome"][i]), "running"), int(episodes["steps"][i]),
+                                       round(float(episodes["path_length"][i]), 4), round(float(test_set.shortest[i]), 4), bool(test_set.detour[i])))))
+    return records.write_text(path, "\n".join(rows) + "\n")
+
+
 def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = None, algo: str | None = None, env: str | None = None,
-        scene: str | None = None, **overrides) -> dict:
+        scene: str | None = None, which: str = "test", episodes_out: str | Path | None = None, **overrides) -> dict:
     """Evaluates (on `scene`, default the run's env), prints the table, writes eval.json
     (default: in the run folder); returns its content."""
     t0 = time.perf_counter()
-    trainer, state, step = load_run(run_dir, step, algo, env, **overrides)
-    if scene is not None:
-        trainer = trainer._replace(env=envs.make_from_spec(scene, trainer.config.env, trainer.config.env_name))
+    policy = load_policy(run_dir, step, algo, env, **overrides)
+    step, config = policy.step, policy.config
+    play_env = envs.make_from_spec(scene, config.env, config.env_name) if scene is not None else policy.env
     t1 = time.perf_counter()
-    episodes, summary, test_set = evaluate(trainer, state)
+    episodes, summary, test_set = evaluate(policy.act, config, play_env, which)
     t2 = time.perf_counter()
-    config = trainer.config
     result = {
         "run": str(run_dir),
         "algo": config.algo,
         "env": config.env_name,
         "scene": scene or config.env_name,
         "checkpoint_step": step,
-        "env_steps": int(state.env_steps),
+        "env_steps": policy.env_steps,
         "protocol": {
-            "episodes": config.eval.episodes,
-            "eval_seed": config.eval.seed,
-            "max_steps": trainer.env.config.max_steps,
+            "set": which,
+            "episodes": len(test_set.keys),
+            "eval_seed": config.eval.seed if which == "test" else config.eval.validation_seed,
+            "max_steps": play_env.config.max_steps,
             "policy": "deterministic",
             "pairs": config.eval.pairs,
             "detour_ratio": config.eval.detour_ratio,
@@ -106,8 +133,11 @@ def run(run_dir: str | Path, out: str | Path | None = None, step: int | None = N
         "wall_s": {"load": t1 - t0, "episodes_and_metrics": t2 - t1},
     }
     path = records.write_json(Path(out) if out else Path(run_dir) / "eval.json", result)
+    if episodes_out:
+        print(f"wrote {write_episodes(Path(episodes_out), episodes, test_set)}")
+    p = result["protocol"]
     print(f"{config.algo} on {config.env_name}{f', tested on {scene}' if scene else ''}: checkpoint {step} ({result['env_steps']:,} env steps); "
-          f"{config.eval.episodes} episodes from eval_seed {config.eval.seed}, at most {trainer.env.config.max_steps} steps, deterministic policy")
+          f"{p['episodes']} {which} episodes from seed {p['eval_seed']}, at most {p['max_steps']} steps, deterministic policy")
     print(format_table(summary))
     print(f"wrote {path}")
     return result
@@ -160,7 +190,8 @@ def main(argv: list[str]) -> dict:
         if "SEED" in o:
             raise ConfigError("SEED applies to POLICY=random, not to RUN=")
         step = coerce("STEP", o["STEP"], int) if "STEP" in o else None
-        return run(o["RUN"], o.get("OUT"), step, o.get("ALGO"), o.get("ENV"), o.get("SCENE"), **parsed.fields)
+        which = coerce("SET", o.get("SET", "test"), typing.Literal["test", "validation"])
+        return run(o["RUN"], o.get("OUT"), step, o.get("ALGO"), o.get("ENV"), o.get("SCENE"), which, o.get("EPISODES_OUT"), **parsed.fields)
 
     return cli.run(COMMAND, argv, evaluate_main) or {}
 

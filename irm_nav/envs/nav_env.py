@@ -16,13 +16,9 @@ Scene hooks, overridden by the scene files: `draw_layout` (scenes with several l
 `static_clearance` (what stays put during an episode), `place_movable` (mocap obstacles at
 reset), `move_obstacles` (mocap obstacles at each step), `edit_spec` (bodies added in code).
 
-Observation (raw, what `state.obs` holds unless `normalize_obs`):
-  [0 : n_bins]   lidar sector ranges (m), min over the beams of each sector, left to right
-                 is `angle` increasing: sector 0 is the robot's right (-fov/2)
-  [n_bins]       distance to goal (m)
-  [n_bins + 1]   heading error to goal (rad, goal bearing minus yaw, wrapped to [-pi, pi])
-  [n_bins + 2:]  previous command (v in m/s, w in rad/s): the last action's; with
-                 action_latency=1 the one the robot executes next
+The pieces live in their own modules: the model (`model.py`), the observation
+(`observation.py`), the reward's named terms (`reward.py`), the robot (`robot.py`), the
+footprint collision (`geometry.py`) and the lidar (`sensors.py`, `raycast.py`).
 """
 
 from __future__ import annotations
@@ -30,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from xml.etree import ElementTree
 from typing import Literal
 
 import jax
@@ -40,19 +35,15 @@ from brax.envs.base import Env, State
 from jax import numpy as jp
 from mujoco import mjx
 
-from irm_nav.envs import geometry
-from irm_nav.envs import robot
-from irm_nav.envs import sensors
+from irm_nav.envs import geometry, observation, reward, robot, sensors
+from irm_nav.envs.model import NUSERDATA, SCENES, load_model
 from irm_nav.typed_config import ConfigError, require, require_range
 
-ASSETS = Path(__file__).resolve().parents[2] / "assets"
-SCENES = ASSETS / "scenes"
 
 # Episode outcomes, as stored in state.info["outcome"].
 RUNNING, GOAL, COLLISION, TIMEOUT = 0, 1, 2, 3
 # userdata slots (see module docstring); scenes add theirs from NUSERDATA on.
-_ODOMETER, _V_PREV, _W_PREV, _V_SET, _W_SET, _LAYOUT, _FRICTION, _MASS = range(8)
-NUSERDATA = 8
+_ODOMETER, _V_PREV, _W_PREV, _V_SET, _W_SET, _LAYOUT, _FRICTION, _MASS = range(NUSERDATA)
 # A contact's friction is the larger of its two geoms' (the caster's priority keeps it
 # frictionless), so a drawn wheel-floor friction is written to both sides.
 _TRACTION_GEOMS = ("floor", "wheel_left_contact", "wheel_right_contact")
@@ -155,49 +146,6 @@ class NavConfig:
         return Path(self.mjcf) if self.mjcf.endswith(".xml") else SCENES / f"{self.mjcf}.xml"
 
 
-def load_model(config: NavConfig, edit=None) -> mujoco.MjModel:
-    """Compiles the scene for the chosen dynamics mode, after `edit(spec)` (bodies a scene adds
-    in code); errors name the file and MuJoCo's message."""
-    path = config.mjcf_path()
-    try:
-        spec = read_spec(path)
-        spec.nuserdata = NUSERDATA
-        if edit is not None:
-            edit(spec)
-        if config.dynamics == "planar":
-            robot.make_planar(spec)
-        model = spec.compile()
-    except ConfigError:  # a scene's own check in `edit`: already one line
-        raise
-    except ValueError as error:
-        raise ConfigError(f"scene file {path} could not be loaded: {error}") from error
-    model.opt.timestep = config.control_dt / config.resolved_substeps()
-    return model
-
-
-def read_spec(path: Path) -> mujoco.MjSpec:
-    """The scene file's spec. An `<include>` that is not found next to the file is looked up
-    among the package's assets by its name (`arena.xml`, `p3dx.xml`), so that a scene written
-    anywhere can include them as `<include file="arena.xml"/>` (docs/ENVIRONMENT.md)."""
-    try:
-        root = ElementTree.parse(path).getroot()
-    except ElementTree.ParseError as error:
-        raise ConfigError(f"scene file {path} could not be loaded: XML parse error: {error}") from error
-    includes = list(root.iter("include"))
-    if all((path.parent / inc.get("file", "")).is_file() for inc in includes):
-        return mujoco.MjSpec.from_file(str(path))
-    for inc in includes:
-        name = inc.get("file", "")
-        for candidate in (path.parent / name, ASSETS / Path(name).name):
-            if candidate.is_file():
-                inc.set("file", str(candidate.resolve()))
-                break
-        else:
-            choices = ", ".join(sorted(p.name for p in ASSETS.glob("*.xml")))
-            raise ConfigError(f"scene file {path}: include {name!r} is neither next to it nor one of the package's assets ({choices})")
-    return mujoco.MjSpec.from_string(ElementTree.tostring(root, encoding="unicode"))
-
-
 class NavEnv(Env):
     """A Brax environment (functional reset / step over explicit state) for P3DX navigation."""
 
@@ -228,6 +176,7 @@ class NavEnv(Env):
         self._substeps = config.resolved_substeps()
         bounds = m.numeric("arena_bounds").data
         self.arena_lo, self.arena_hi = np.array(bounds[:2], np.float32), np.array(bounds[2:], np.float32)
+        self.arena_diagonal = float(np.linalg.norm(self.arena_hi - self.arena_lo))  # the goal distance's unit in the normalised observation
         self.start_lo, self.start_hi = self._region("start_region")
         self.goal_lo, self.goal_hi = self._region("goal_region")
         data = mujoco.MjData(m)
@@ -260,11 +209,25 @@ class NavEnv(Env):
         return "mjx"
 
     def reset(self, rng: jax.Array) -> State:
-        cfg = self.config
         k_pose, k_yaw, k_movable, k_obs, k_next = jax.random.split(rng, 5)
         layout, k_pose = self.draw_layout(k_pose)
         start, goal = self.sample_start_goal(k_pose, layout)
         yaw = jax.random.uniform(k_yaw, (), minval=-jp.pi, maxval=jp.pi)
+        return self._begin(start, yaw, goal, layout, k_movable, k_obs, k_next)
+
+    def reset_to(self, start, yaw, goal, rng: jax.Array | None = None, layout=0) -> State:
+        """An episode that starts at `start` (x, y) with heading `yaw` (rad) toward `goal`
+        (x, y), in wall layout `layout`: the state `reset` would give if it had drawn them.
+        `rng` draws what else an episode holds (movable obstacles, lidar noise; default key 0).
+        For placing the robot by hand: a port's pairs, a recorded pose, a test."""
+        rng = jax.random.PRNGKey(0) if rng is None else rng
+        k_movable, k_obs, k_next = jax.random.split(rng, 3)
+        f = lambda x: jp.asarray(x, jp.zeros(()).dtype)
+        return self._begin(f(start), f(yaw), f(goal), jp.int32(layout), k_movable, k_obs, k_next)
+
+    def _begin(self, start, yaw, goal, layout, k_movable, k_obs, k_next) -> State:
+        """The first state of an episode from its start, yaw, goal and layout."""
+        cfg = self.config
         userdata = self._data0.userdata.at[_LAYOUT].set(layout)
         if cfg.friction_range or cfg.mass_range:  # split only then: other configs keep their random streams
             k_dynamics, k_next = jax.random.split(k_next)
@@ -276,7 +239,7 @@ class NavEnv(Env):
         # rest from qpos / qvel, so the full mjx.forward would be wasted here (AutoReset runs
         # a reset for every environment at every step)
         data = mjx.kinematics(self.mjx_model, data)
-        obs, parts = self._observe(data, k_obs)
+        obs, parts = self.observe(data, k_obs)
         zero = jp.zeros(())
         info = {
             "rng": k_next,
@@ -300,7 +263,7 @@ class NavEnv(Env):
         userdata = data.userdata.at[_ODOMETER].add(moved).at[_V_PREV].set(v).at[_W_PREV].set(w)
         data = data.replace(userdata=userdata)
         rng, k_obs = jax.random.split(state.info["rng"])
-        obs, parts = self._observe(data, k_obs)
+        obs, parts = self.observe(data, k_obs)
 
         collision = self.in_collision(data)
         goal = (parts["distance"] < cfg.goal_radius) & ~collision  # a crash is a crash, even at the goal
@@ -309,13 +272,8 @@ class NavEnv(Env):
         timeout = (step_count >= cfg.max_steps) & ~terminal
         min_range = jp.min(parts["ranges"])
 
-        terms = {"goal": _as_float(goal) * cfg.goal_reward, "collision": _as_float(collision) * cfg.collision_reward}
-        if cfg.reward_mode == "dense":
-            moving = ~terminal  # on a goal or collision step only that reward counts, as in the public Gazebo TD3 code
-            terms["velocity"] = jp.where(moving, cfg.v_coef * v, 0.0)
-            terms["turning"] = jp.where(moving, -cfg.w_coef * jp.abs(w), 0.0)
-            terms["obstacle"] = jp.where(moving, -cfg.obstacle_coef * jp.maximum(cfg.obstacle_dist - min_range, 0.0), 0.0)
-        reward = sum(terms.values())
+        terms = reward.terms(cfg, goal, collision, v, w, min_range)
+        total = sum(terms.values())
 
         outcome = jp.where(goal, GOAL, jp.where(collision, COLLISION, jp.where(timeout, TIMEOUT, RUNNING)))
         info = {
@@ -330,7 +288,7 @@ class NavEnv(Env):
         }
         metrics = self._metrics(_as_float(goal), _as_float(collision), _as_float(timeout), moved, terms)
         done = _as_float(terminal | timeout)
-        return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
+        return state.replace(pipeline_state=data, obs=obs, reward=total, done=done, metrics=metrics, info=info)
 
     # -- pieces, public so that tests, tools and scene files can use them ----------------
 
@@ -474,32 +432,24 @@ class NavEnv(Env):
         # mjx.step leaves poses from before its last integration: refresh them for the lidar
         return mjx.kinematics(model, data)
 
-    def _observe(self, data: mjx.Data, rng: jax.Array) -> tuple[jp.ndarray, dict]:
-        cfg = self.config
+    def observe(self, data: mjx.Data, rng: jax.Array) -> tuple[jp.ndarray, dict]:
+        """The observation at `data` (one lidar scan with `rng`'s noise), and its parts:
+        the per-beam ranges and the goal's distance."""
         ranges = self.lidar_ranges(data, rng)
-        sectors = sensors.pool(self.lidar, ranges)
         pos, yaw = self.base_pose(data)
-        to_goal = self.goal_position(data) - pos
-        distance = jp.linalg.norm(to_goal)
-        heading = _wrap(jp.arctan2(to_goal[1], to_goal[0]) - yaw)
         command = data.userdata[jp.array([_V_PREV, _W_PREV])]
-        if cfg.normalize_obs:
-            diagonal = float(np.linalg.norm(self.arena_hi - self.arena_lo))
-            sectors = sectors / cfg.lidar_max_range
-            obs = jp.concatenate([sectors, jp.stack([distance / diagonal, heading / jp.pi]), command / jp.array([cfg.v_max, cfg.w_max])])
-        else:
-            obs = jp.concatenate([sectors, jp.stack([distance, heading]), command])
+        obs, distance = observation.build(self.config, sensors.pool(self.lidar, ranges), pos, yaw, self.goal_position(data), command,
+                                          self.arena_diagonal)
         return obs, {"ranges": ranges, "distance": distance}
 
     def _metrics(self, goal, collision, timeout, moved, terms) -> dict:
-        names = ("goal", "collision", "velocity", "turning", "obstacle")
         zero = jp.zeros(())
         return {
             "goal": goal,
             "collision": collision,
             "timeout": timeout,
             "path_length": moved,
-            **{f"reward/{n}": terms.get(n, zero) for n in names},
+            **{f"reward/{n}": terms.get(n, zero) for n in reward.TERMS},
         }
 
     def _region(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -563,5 +513,3 @@ def _as_float(x: jp.ndarray) -> jp.ndarray:
     return x.astype(jp.zeros(()).dtype)  # float32, or float64 under JAX_ENABLE_X64
 
 
-def _wrap(angle: jp.ndarray) -> jp.ndarray:
-    return jp.arctan2(jp.sin(angle), jp.cos(angle))

@@ -68,6 +68,7 @@ class TestSet(NamedTuple):
     detour_ratio: float
     grid_resolution: float  # m, of the free-space grid the shortest paths were searched on
     grid_clearance: float  # m, from the obstacles of that grid's free cells
+    yaw: np.ndarray | None = None  # (N,) the start's heading (rad); with start, goal and layout, the pair as another simulator needs it
 
 
 def _act(policy, state, context, key):
@@ -137,7 +138,7 @@ def make_test_set(env, seed: int, episodes: int, pairs: str = "all", detour_rati
     while True:
         keys = jax.random.split(key, drawn)
         data = episode_starts(env, keys)
-        start = np.asarray(jax.vmap(lambda d: env.base_pose(d)[0])(data))
+        start, yaw = (np.asarray(x) for x in jax.vmap(env.base_pose)(data))
         goal, layout = np.asarray(jax.vmap(env.goal_position)(data)), np.asarray(jax.vmap(env.layout)(data))
         shortest = shortest_success_paths(env, {"start": start, "goal": goal, "layout": layout}, grid)
         straight = np.maximum(np.linalg.norm(goal - start, axis=-1) - env.config.goal_radius, 1e-9)
@@ -149,7 +150,7 @@ def make_test_set(env, seed: int, episodes: int, pairs: str = "all", detour_rati
             raise ValueError(f"fewer than {episodes} of {drawn} pairs drawn from seed {seed} need a detour of {detour_ratio}x in {env.config.mjcf!r}")
         drawn *= 4
     picked = (x[chosen] for x in (keys, start, goal, layout, shortest, detour))
-    return TestSet(*picked, detour_ratio, grid.resolution, grid.clearance)
+    return TestSet(*picked, detour_ratio, grid.resolution, grid.clearance, yaw[chosen])
 
 
 def shortest_success_paths(env, episodes: dict, grid: FreeSpaceGrid | None = None) -> np.ndarray:

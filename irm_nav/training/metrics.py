@@ -44,6 +44,9 @@ def summarize_call(metrics: dict) -> dict:
         "train/intrinsic_share": m.get("sum/reward_intrinsic_abs", m["sum/reward_intrinsic"])
         / max(m["sum/reward_external_abs"] + m.get("sum/reward_intrinsic_abs", m["sum/reward_intrinsic"]), 1e-12),
         "updates": m["count/updates"],
+        # each term of the task's reward per env step (irm_nav/envs/reward.py)
+        **{f"reward/{k.removeprefix('sum/reward_')}": v / steps for k, v in m.items()
+           if k.startswith("sum/reward_") and k not in ("sum/reward_external", "sum/reward_external_abs", "sum/reward_intrinsic", "sum/reward_intrinsic_abs")},
     }
     out.update({k.removeprefix("update/"): v for k, v in m.items() if k.startswith("update/")})
     out.update({k: v for k, v in m.items() if not k.startswith(("count/", "sum/", "update/"))})
