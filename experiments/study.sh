@@ -7,7 +7,7 @@
 #       pilot     td3 and irm_td3 (share 0.1), static_maze dense, both pair draws (episode, time):
 #                 the per-seed SD of the paired difference and the correlation common draws buy
 #       variants  irm_td3 at share 0.1: the paper's episodic bonus, the centred one, the
-#                 non-episodic one with its own value head; trap_probe and static_maze, sparse
+#                 non-episodic one with its own value head; trap_probe
 #       a3c       A3C's learning rate x entropy coefficient, minibatches of 4 whole environments
 #     figures (validation and test pairs; choices read the validation pairs, the figures the test):
 #       e1        dose-response at equal shares: icm_td3 and irm_td3 at shares 0-0.3, static_maze sparse
@@ -20,7 +20,8 @@
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
 #   OUT=folder (default results/study), BUDGET_S=s (start no program after s seconds; rerun the
 #   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
-#   SHARE=s VARIANT="..." (the bonus chosen on validation, for e1, dense, sparse, trap).
+#   SHARE=s VARIANT="..." (the bonus chosen on validation, for e1, dense, sparse, trap), DRAWS=episode|time
+#   (the pair draws chosen by the pilot, for every part after it).
 set -eu
 part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference}
 out=${OUT:-results/study}
@@ -28,7 +29,9 @@ py=${PYTHON:-python3}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
 share=${SHARE:-0.1}
 variant=${VARIANT:-}  # e.g. "intrinsic.centred=true"
+draws=${DRAWS:-episode}  # the pair draws the pilot chose (episode or time)
 common=(PRESET=cpu EPISODES=1000 eval.validation_episodes=1000 BUDGET_S=${BUDGET_S:-0} agent.expl_noise_decay_steps=200000 "${extra[@]}")
+[ "$part" != pilot ] && common+=(pair_draws=$draws)
 bonus="intrinsic.share=$share${variant:+;$variant}"
 arms="td3,icm_td3:$bonus,irm_td3:$bonus"
 sweep() { "$py" -m experiments.sweep OUT="$out" "${common[@]}" "$@"; }
@@ -41,8 +44,7 @@ case $part in
   variants)
     v="irm_td3:intrinsic.share=0.1,irm_td3:intrinsic.share=0.1;intrinsic.centred=true"
     v="$v,irm_td3:intrinsic.share=0.1;intrinsic.episodic=false;intrinsic.value=separate"
-    sweep NAME=variants_trap SETS=validation STEPS=100000 SEEDS=${2:-10} SCENES=trap_probe REWARDS=sparse METHODS="td3,$v" PAIR_WITH=td3 TRACE=0
-    sweep NAME=variants_maze SETS=validation STEPS=150000 SEEDS=${2:-10} REWARDS=sparse METHODS="td3,$v" PAIR_WITH=td3 TRACE=0 ;;
+    sweep NAME=variants SETS=validation STEPS=100000 SEEDS=${2:-10} SCENES=trap_probe REWARDS=sparse METHODS="td3,$v" PAIR_WITH=td3 TRACE=0 ;;
   a3c)
     sweep NAME=a3c_grid SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="a3c:agent.minibatches=4" \
       "agent.lr=0.0003|0.001|0.003" "agent.entropy_coef=0|0.01|0.03" PAIR_WITH=a3c TRACE=0 ;;

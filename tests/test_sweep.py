@@ -203,10 +203,12 @@ def test_method_arms_and_reference_rows_are_cells_of_their_own():
             sweep.parse_args(argv)
 
 
-def test_bonus_share_columns_average_the_first_and_last_quarter_of_calls():
+def test_bonus_share_columns_average_the_first_and_last_quarter_of_calls_after_learning_starts():
     from irm_nav.sweep.report import _bonus_share
 
-    cell = {"curves": {"intrinsic_share": [[0.0, 0.4, 0.2, 0.1, 0.1, 0.0, 0.0, 0.3], [0.5, 0.5, 0.5]]}}
-    assert _bonus_share(cell, 0, first=True) == pytest.approx(0.2) and _bonus_share(cell, 0, first=False) == pytest.approx(0.15)
-    assert _bonus_share(cell, 1, first=True) == pytest.approx(0.5)  # a quarter of 3 calls rounds up to 1
+    # ten calls of 100 env steps; learning starts at 200: the first two calls (bonus masked) do not count
+    shares = [[0.0, 0.0, 0.4, 0.2, 0.1, 0.1, 0.0, 0.0, 0.3, 0.1], [0.0, 0.0, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5]]
+    cell = {"config": {"agent": {"learning_starts": 200}}, "curves": {"env_steps": list(range(100, 1001, 100)), "intrinsic_share": shares}}
+    assert _bonus_share(cell, 0, first=True) == pytest.approx(0.3) and _bonus_share(cell, 0, first=False) == pytest.approx(0.2)
+    assert _bonus_share(cell, 1, first=True) == pytest.approx(0.5)  # a quarter of 8 calls: 2
     assert _bonus_share({"curves": {}}, 0, first=True) is None
