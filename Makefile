@@ -10,7 +10,7 @@ TRAIN_ARGS := $(foreach v,$(TRAIN_VARS),$(if $($(v)),$(v)=$($(v)))) $(ARGS)
 # default here, and evaluate would take it as the env the run must have been trained on).
 RUN_ARGS := $(if $(RUN),RUN=$(RUN)) $(if $(ALGO),ALGO=$(ALGO)) $(ARGS)
 
-.PHONY: install test train evaluate sweep render bench scenes clean
+.PHONY: install test test-fast train evaluate sweep render bench scenes clean
 
 install: $(VENV)/.installed
 
@@ -29,6 +29,10 @@ $(VENV)/.installed-distributed: $(VENV)/.installed
 # leaves the second core of CI's machine idle; tests/conftest.py groups what shares a fixture
 test: install $(VENV)/.installed-distributed
 	JAX_PLATFORMS=cpu $(PY) -m pytest -q -n 2 --dist loadgroup tests
+
+# the unit and oracle tests, no training run, sweep or subprocess (tests marked slow): the loop while editing
+test-fast: install $(VENV)/.installed-distributed
+	JAX_PLATFORMS=cpu $(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow" tests
 
 train: install
 	$(PY) -m irm_nav.train $(TRAIN_ARGS)

@@ -38,6 +38,10 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 SHARED_RUNS = ("small_sweep", "tiny_run")
 
 
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a training run, a sweep or a subprocess; `make test-fast` leaves these out")
+
+
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
 def pytest_collection_modifyitems(items):
     for item in items:
@@ -45,6 +49,8 @@ def pytest_collection_modifyitems(items):
         module = item.module.__name__
         group = shared[0] if shared else f"{module}::{item.originalname}" if module == "tests.test_train" else module
         item.add_marker(pytest.mark.xdist_group(group))
+        if shared:  # a test of a shared training run or sweep is slow whatever its module
+            item.add_marker(pytest.mark.slow)
 
 
 class Compiled(NamedTuple):

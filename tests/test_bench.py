@@ -7,6 +7,7 @@ import pytest
 from experiments import bench
 
 
+@pytest.mark.slow
 def test_tiny_bench_writes_rows_and_adds_to_them(tmp_path):
     args = ["SECTIONS=lidar,mujoco", "BATCH=8", "STEPS=2", "REPEATS=1", f"OUT={tmp_path}"]
     bench.main(args)
@@ -38,20 +39,22 @@ def test_bad_options_name_the_problem(argv, message, capsys):
     assert message in err and "\n" not in err
 
 
+@pytest.mark.slow
 def test_time_to_result_smoke_run_rows_agree_with_their_medians(tmp_path):
-    # two tiny a3c seeds on the empty arena; whether a seed reaches the target is whatever its
-    # validation evaluations say, and every figure must agree with its row
+    # two seeds of the tiny run's config (its programs come from the session's compilation
+    # cache); whether a seed reaches the target is whatever its validation evaluations say,
+    # and every figure must agree with its row
     import statistics
 
     from experiments import time_to_result
 
-    result = time_to_result.main(["PRESET=test", "ENV=empty", "ALGO=a3c", "STEPS=1600", "SEEDS=2", "TARGET=0.05", "TEST_EPISODES=8",
-                                  "eval.episodes=8", "env.max_steps=30", f"OUT={tmp_path}"])
+    result = time_to_result.main(["PRESET=test", "ENV=empty", "ALGO=irm_td3", "STEPS=1600", "SEEDS=2", "TARGET=0.05", "TEST_EPISODES=32",
+                                  "env.max_steps=60", "agent.learning_starts=801", f"OUT={tmp_path}"])
     saved = json.loads((tmp_path / "time_to_result.json").read_text())
     assert [r["seed"] for r in saved["seeds"]] == [0, 1] and saved["validation_seed"] not in (saved["test_seed"], 0, 1)
     for row in saved["seeds"]:
         assert row["reached"] == (row["validation_success"] >= 0.05)
-        assert row["test"]["episodes"] == 8 and 0 <= row["test"]["success_rate"] <= 1
+        assert row["test"]["episodes"] == 32 and 0 <= row["test"]["success_rate"] <= 1
         if row["reached"]:
             assert row["time_to_target_without_startup_s"] == pytest.approx(row["time_to_target_s"] - row["startup_s"])
         else:

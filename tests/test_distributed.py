@@ -170,6 +170,7 @@ def test_initialize_starts_the_distributed_runtime_only_for_a_multi_host_launch(
     assert multihost.is_primary()
 
 
+@pytest.mark.slow
 def test_on_four_host_devices():
     """tests/multidevice_cases.py in a process with 4 CPU devices: a data-parallel run equals
     its shards simulated on one device (irm_td3, a3c), environments split and parameters

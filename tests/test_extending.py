@@ -110,6 +110,7 @@ def registered():
 TOY = ["ALGO=toy", "ENV=one_wall", "PRESET=test", "STEPS=1600", "env.max_steps=40", "eval.episodes=8"]
 
 
+@pytest.mark.slow
 def test_a_registered_algorithm_and_scene_run_through_every_command(registered, tmp_path, capsys):
     train.main(["--help"])
     help_text = capsys.readouterr().out

@@ -280,6 +280,7 @@ def point_run():
     return config, agent, state, history
 
 
+@pytest.mark.slow
 def test_no_bonus_before_learning_starts(point_run):
     config, agent, state, history = point_run
     before = [m for i, m in enumerate(history) if (i + 1) * 16 <= config.agent.learning_starts]
@@ -287,6 +288,7 @@ def test_no_bonus_before_learning_starts(point_run):
     assert any(float(m["sum/reward_intrinsic"]) > 0 for m in history[25:])
 
 
+@pytest.mark.slow
 def test_the_agents_intrinsic_sums_add_up(point_run):
     # every weighted bonus the critic was given is in an episode's sum, ended or still running
     config, agent, state, history = point_run
@@ -295,6 +297,7 @@ def test_the_agents_intrinsic_sums_add_up(point_run):
     assert in_episodes == pytest.approx(given, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_the_share_mode_holds_the_measured_share(point_run):
     config, agent, state, history = point_run
     late = history[60:]

@@ -88,6 +88,7 @@ def test_episode_draws_give_every_arm_the_same_pairs_per_environment(get_env):
     assert starts["time", "still"][:common] != starts["time", "straight"][:common]
 
 
+@pytest.mark.slow
 def test_the_stop_reads_validation_and_the_test_is_read_once(tmp_path, monkeypatch):
     # a validation reading of 100 % success at the first evaluation must stop training there;
     # the test pairs are played once, after it
@@ -112,6 +113,7 @@ def test_the_stop_reads_validation_and_the_test_is_read_once(tmp_path, monkeypat
     assert set(saved) >= {"validation", "test"}
 
 
+@pytest.mark.slow
 def test_a_run_for_a_choice_never_plays_the_test_pairs(tmp_path, monkeypatch):
     read = []
     original = loop.summarize_test

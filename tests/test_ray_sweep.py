@@ -15,7 +15,7 @@ from tests.test_sweep import FILES
 
 # Ray starts its processes with fork + exec, which JAX warns about (there is no deadlock:
 # exec follows at once)
-pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
+pytestmark = [pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning"), pytest.mark.slow]  # a local Ray instance
 
 # The sweep of tests/test_sweep.py (one program of two cells, two actor learning rates, x 2
 # seeds): its local run, the `small_sweep` fixture, is the reference, and the Ray workers

@@ -141,6 +141,7 @@ def test_without_rliable_the_sweep_stops_before_training_and_says_why(tmp_path, 
     assert "\n" not in err and not (tmp_path / "quick").exists()
 
 
+@pytest.mark.slow
 def test_the_next_program_compiles_while_one_trains(tmp_path, monkeypatch):
     compiled_once = {}  # method -> set once its program has compiled
 

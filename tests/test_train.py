@@ -80,6 +80,7 @@ def final_params(state):
     return state.learner.actor if hasattr(state, "learner") else state.params
 
 
+@pytest.mark.slow
 def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
     # one compiled program runs three agents: seeds 0 and 1 at the default actor_lr, and
     # seed 0 again at ten times that rate. On the point env: what vmap must preserve is the
@@ -101,6 +102,7 @@ def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
     np.testing.assert_allclose(np.asarray(together.learner.actor_opt.hyperparams["learning_rate"]), [1e-3, 1e-3, 1e-2])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "algo, overrides",
     [
@@ -114,7 +116,9 @@ def test_vmapped_seeds_and_hyperparameters_equal_separate_runs():
     ],
 )
 def test_every_algorithm_trains(algo, overrides):
-    trainer = make_train(make_config("test", **TINY, algo=algo, **overrides))
+    # on the point env: what is tested (every agent's whole iteration, updates, counts) does
+    # not depend on the physics, and it compiles in a fraction of the MJX scene's time
+    trainer = make_train(make_config("test", **TINY, algo=algo, **overrides), PointGoal())
     state, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(1))
     steps_per_call = trainer.config.num_envs * trainer.config.iterations_per_call * (trainer.config.agent.n_steps if algo == "a3c" else 1)
     assert int(state.env_steps) == trainer.num_calls * steps_per_call == trainer.num_calls * env_steps_per_call(trainer.config)
@@ -127,6 +131,7 @@ def test_every_algorithm_trains(algo, overrides):
     assert int(trainer.agent.updates(state)) == float(jp.sum(metrics["count/updates"]))
 
 
+@pytest.mark.slow
 def test_updates_wait_until_the_buffer_holds_a_batch():
     # 16 envs, 3-step transitions: the buffer gets its first 16 at iteration 3 and holds the
     # 64 of a batch at iteration 6, so 50 iterations make 45 updating ones
@@ -152,6 +157,7 @@ def random_policy_success():
     return summarize(jax.device_get(episodes))["success_rate"]
 
 
+@pytest.mark.slow
 def test_short_training_beats_a_random_policy(random_policy_success):
     # irm_td3: TD3's update with the bonus on top (the bonus-free agents train in
     # test_every_algorithm_trains; learning the task is shown once, with the whole method)
@@ -187,6 +193,7 @@ def tensorboard_steps(tb_dir):
     return files, steps
 
 
+@pytest.mark.slow
 def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, tmp_path, monkeypatch):
     full_dir, config = tiny_run  # the same run, not killed
 
@@ -227,6 +234,7 @@ def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, t
     assert json.loads((run_dir / "summary.json").read_text())["env_steps"] == config.total_env_steps
 
 
+@pytest.mark.slow
 def test_a_second_identical_run_compiles_nothing(tmp_path):
     # two processes, as two commands would be, sharing one cache folder
     # a3c: the quickest of the agents to compile; the cache does not depend on the agent
@@ -243,6 +251,7 @@ def test_a_second_identical_run_compiles_nothing(tmp_path):
     assert any((tmp_path / "cache").iterdir())
 
 
+@pytest.mark.slow
 def test_divergence_names_the_module_and_keeps_the_last_good_checkpoint(tmp_path):
     # updates start in the second call; an absurd critic step size then blows the critic up
     config = tiny_run_config(**{"agent.critic_lr": 1e38})

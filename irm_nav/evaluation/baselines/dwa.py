@@ -19,8 +19,8 @@ in polar coordinates and the previous command. At every step:
    over that cap; v / v_max. If none is admissible it takes the one that stays clearest.
 
 The default weights are the best row of `tune` below (`python -m experiments.tune_dwa`: every
-weighting of TUNING_GRID on 200 training pairs of static_maze, never on the test pairs;
-docs/EVALUATION.md has the grid's results).
+weighting of TUNING_GRID on the first 200 validation pairs of static_maze, never on the test
+pairs; docs/EVALUATION.md has the grid's results).
 """
 
 from __future__ import annotations
@@ -38,8 +38,8 @@ LIDAR_OFFSET = 0.12  # m ahead of the axle midpoint (assets/p3dx.xml, site "lida
 
 class DWAConfig(NamedTuple):
     heading_weight: float = 0.3
-    progress_weight: float = 3.0
-    clearance_weight: float = 0.1
+    progress_weight: float = 1.0
+    clearance_weight: float = 0.3
     speed_weight: float = 0.3
     horizon: float = 1.0  # s, length of the arcs rolled forward
     arc_steps: int = 10  # poses checked along each arc
@@ -159,7 +159,7 @@ TUNING_GRID = {"heading_weight": (0.3, 1.0), "progress_weight": (1.0, 3.0), "cle
 
 
 def tune(env, seed: int, episodes: int) -> list[tuple[dict, float]]:
-    """Success rate of every TUNING_GRID weighting on `episodes` training pairs drawn from
+    """Success rate of every TUNING_GRID weighting on `episodes` pairs drawn from
     `seed` (not the test seed), best first."""
     import jax
 
