@@ -47,6 +47,10 @@ class A3CConfig(AgentConfig):
     minibatches: int = 1  # gradient steps per rollout, each on one of this many slices of it (whole environments)
     max_grad_norm: float = 0.5  # the global gradient norm is clipped to this
 
+    # cpu: the best of a learning rate x entropy coefficient grid (3 x 3, 3 seeds each) on the
+    # validation pairs, minibatches of 4 whole environments (docs/RESULTS.md)
+    PRESETS = {"cpu": {"minibatches": 4, "lr": 3e-4, "entropy_coef": 0.03}}
+
     def env_steps_per_iteration(self, num_envs: int) -> int:
         return self.n_steps * num_envs
 
