@@ -59,8 +59,11 @@ def seed_values(cell: dict, figure: str) -> dict[int, float]:
 
 
 def find(cells: list[dict], method: str, scene: str, reward_mode: str) -> dict:
-    """The one cell of `method` (its primary arm: no list values other than its bonus) in the setting."""
+    """The one cell of `method` in the setting: its only arm, or, among several (Table 1's
+    `td3:agent.policy_delay=1` beside `td3`), the arm without fields of its own."""
     matches = [c for c in cells if c["method"] == method and c["scene"] == scene and c["reward_mode"] == reward_mode and not c.get("reference_policy")]
+    if len(matches) > 1:
+        matches = [c for c in matches if not c["values"]]
     if len(matches) != 1:
         raise ValueError(f"{len(matches)} cells of {method} on {scene} ({reward_mode}); the family needs one")
     return matches[0]

@@ -1,0 +1,61 @@
+"""The pre-registered family on hand-made cells: the right cells, the tests' figures against
+the statistics' closed forms, Holm over the 15 tests, and the verdict words."""
+
+import numpy as np
+import pytest
+
+from irm_nav.evaluation import family, stats
+
+
+def cell(method, scene, reward_mode, sr, detour_timeouts=None, values=None):
+    seeds = list(range(len(sr)))
+    per_seed = [{"success_rate": s, "detour": {"timeouts": (detour_timeouts or [0] * len(sr))[i]}} for i, s in enumerate(sr)]
+    return {"id": f"{scene}-{reward_mode}-{method}", "method": method, "scene": scene, "reward_mode": reward_mode, "values": values or {},
+            "seeds": seeds, "per_seed": per_seed, "pair_set": "test"}
+
+
+def study(gap: float, n: int = 12, seed: int = 0):
+    """Cells of the three arms in the three settings: irm_td3 `gap` above td3 in SR, icm_td3 level with td3."""
+    rng = np.random.default_rng(seed)
+    cells = []
+    for scene, mode in (("static_maze", "dense"), ("static_maze", "sparse"), ("trap_probe", "sparse")):
+        base = rng.uniform(0.5, 0.7, n) if scene == "static_maze" else rng.choice([0.0, 0.2], n)
+        noise = lambda: rng.normal(0, 0.01, n)
+        for method, shift in (("td3", 0.0), ("icm_td3", 0.0), ("irm_td3", gap)):
+            sr = np.clip(base + shift + noise(), 0, 1) if scene == "static_maze" else (base if method != "irm_td3" else np.full(n, 0.3))
+            cells.append(cell(method, scene, mode, list(sr), list(rng.integers(100, 140, n))))
+    # a Table 1 arm beside td3 must not be taken for it
+    cells.append(cell("td3", "static_maze", "dense", [0.0] * n, values={"agent.policy_delay": "1"}))
+    return cells
+
+
+def test_the_family_has_fifteen_tests_and_reads_the_primary_arms():
+    result = family.analyse(study(gap=0.10))
+    assert result["family_size"] == len(family.PRIMARY) == 15
+    dense = [r for r in result["tests"] if r["outcome"] == "dense SR" and r["comparison"] == "irm_td3 - td3"][0]
+    assert dense["mean_b"] > 0.4  # td3's primary arm, not the policy-delay arm at 0
+
+
+def test_a_clear_gap_differs_a_tie_is_equivalent_and_the_rest_is_not_resolved():
+    result = family.analyse(study(gap=0.10))
+    by = {(r["comparison"], r["outcome"]): r for r in result["tests"]}
+    assert by["irm_td3 - td3", "dense SR"]["verdict"] == "differs"
+    assert by["icm_td3 - td3", "dense SR"]["verdict"] == "equivalent within +-5 points"
+    # the trap: every irm seed learns (0.3 >= 5 %), td3's about half: McNemar on the discordant seeds
+    trap = by["irm_td3 - td3", "trap seeds that learn"]
+    a = [1.0] * 12
+    b = [s["success_rate"] >= family.LEARNED for s in [c for c in study(0.10) if c["method"] == "td3" and c["scene"] == "trap_probe"][0]["per_seed"]]
+    assert trap["p"] == pytest.approx(stats.mcnemar_exact(a, b))
+    # Holm over the family: the adjusted p is at least the raw p, and a rejection needs p below alpha / (m - rank)
+    for r in result["tests"]:
+        assert r["p_holm"] >= r["p"] - 1e-12
+    holm = stats.holm({f"{r['comparison']} | {r['outcome']}": r["p"] for r in result["tests"]})
+    assert all(holm[f"{r['comparison']} | {r['outcome']}"]["rejected"] == r["differs"] for r in result["tests"])
+
+
+def test_the_family_refuses_validation_figures():
+    cells = study(gap=0.1)
+    cells[0]["pair_set"] = "validation"
+    with pytest.raises(ValueError, match="the analysis reads the test pairs"):
+        family.analyse(cells)
+    assert "| comparison | outcome |" in family.markdown(family.analyse(study(gap=0.1)))
