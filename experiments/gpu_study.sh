@@ -1,18 +1,16 @@
 #!/usr/bin/env bash
-# The study of docs/RESULTS.md at its CPU scale (experiments/study.sh cpu ...) in one GPU call:
-# the same commands and settings, so a part measured here and one measured on the CPU follow
-# one protocol. Parts run in order, each under its own time limit; results/study_cpu (cells
-# already saved, e.g. by an earlier call) is copied in first and skipped by the sweep's resume.
-#   COMMIT=<sha> experiments/gpu_study.sh OUT PART[:WEIGHT] ...     e.g. e1 table reference e2:3
+# The study of docs/RESULTS.md (experiments/run_study.py, its parts experiments/study.sh at the
+# CPU scale) in GPU calls that each keep under the device's limit: the study's folder travels as
+# one archive, a call unpacks the archive it is given, runs the study until LIMIT_S, and packs
+# the folder again (saved cells are skipped on the next call, so calls add up to the study).
+#   experiments/gpu_study.sh OUT [ARCHIVE_IN] [LIMIT_S]
 set -u
-out=${1:?OUT}; shift
-mkdir -p "$out/study_cpu"
-[ -d results/study_cpu ] && cp -r results/study_cpu/. "$out/study_cpu/"
-{ echo "commit ${COMMIT:-unknown}"; nvidia-smi --query-gpu=name,memory.total --format=csv,noheader; python3 --version; } > "$out/machine.txt" 2>&1
-for spec in "$@"; do
-  part=${spec%%:*}; weight=""; [ "$spec" != "$part" ] && weight=${spec#*:}
-  start=$(date +%s)
-  OUT="$out/study_cpu" PYTHON=python3 timeout "${PART_LIMIT_S:-300}" experiments/study.sh cpu "$part" $weight > "$out/$part.log" 2>&1
-  echo "$spec: exit $? after $(( $(date +%s) - start )) s" | tee -a "$out/parts.txt"
-  tail -3 "$out/$part.log"
-done
+out=${1:?OUT}; archive=${2:-}; limit=${3:-480}
+work=/tmp/gpu_study; mkdir -p "$work" "$out"
+[ -n "$archive" ] && [ -f "$archive" ] && tar xzf "$archive" -C "$work"
+{ git rev-parse HEAD 2>/dev/null; nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+  python3 --version; python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__)"; } > "$work/machine.txt" 2>&1
+timeout "$limit" python3 -m experiments.run_study OUT="$work/study" MAX_SEEDS="${MAX_SEEDS:-32}" > "$work/run_study.log" 2>&1
+echo "run_study exit $?" >> "$work/run_study.log"
+tar czf "$out/study.tar.gz" -C "$work" .
+tail -20 "$work/run_study.log"

@@ -395,7 +395,7 @@ def table_markdown(rows: list[dict], groups: dict, reps: int, smoke: bool) -> st
             lines += [f"{caption}:", "", "| cell | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
             for row in setting:
                 cells_text = [_estimate(row[key], statistic, scale, fmt, row["seeds"]) for key, _, scale, fmt in TABLE]
-                cells_text += [_estimate(row["other_scenes"][spec][key], statistic, scale, fmt, row["seeds"]) for spec, (key, _, scale, fmt, _) in extra]
+                cells_text += [_estimate(row["other_scenes"][spec][key], statistic, scale, fmt, row["seeds"]) for spec, (key, _, scale, fmt) in extra]
                 lines.append(f"| {row['label']} | " + " | ".join(cells_text) + " |")
             lines.append("")
         lines += _paired_markdown(setting) + _exploration_markdown(setting)
