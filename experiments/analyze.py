@@ -3,6 +3,7 @@
     python -m experiments.analyze family [STUDY=results/study] [OUT=<STUDY>/family]
     python -m experiments.analyze power [STUDY=results/study] [DELTA=0.05]
     python -m experiments.analyze choose SWEEP=results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
+    python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [OUT=<SWEEP>]
 
 family   the pre-registered family of primary comparisons (irm_nav/evaluation/family.py) on
          the test pairs of the sweeps dense, sparse and trap: Holm-corrected, TOST, exact
@@ -13,6 +14,9 @@ power    from the pilot sweeps (pilot_episode, pilot_time; validation pairs): pe
          power (two-sided, at alpha 0.05 and at the family's smallest Holm level)
 choose   a choice, read from the validation pairs only: the cells of SWEEP ranked by their
          mean over seeds of BY (the test pairs are never read, even where played)
+reread   an exploratory reading of a finished sweep's test pairs: every learner's paired test
+         against the PAIR_WITH cell on SR and detour timeouts, Holm-corrected as one family,
+         with the TOST of the pre-registered margins; writes reread.json and reread.md
 """
 
 from __future__ import annotations
@@ -28,12 +32,14 @@ from irm_nav.evaluation import family, stats
 from irm_nav.typed_config import ConfigError, coerce
 
 COMMAND = cli.Command(
-    usage="python -m experiments.analyze family|power|choose [STUDY=results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [OUT=...]",
+    usage="python -m experiments.analyze family|power|choose|reread [STUDY=results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
     doc=__doc__,
     options={"STUDY": cli.Option("the study's folder of sweeps (default results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
              "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
-             "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family writes")},
-    flags={"family": "the pre-registered family", "power": "the pilot's power analysis", "choose": "a choice on validation pairs"},
+             "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family and reread write"),
+             "PAIR_WITH": cli.Option("reread: the reference cell, a method without fields (default td3)")},
+    flags={"--family": "the pre-registered family", "--power": "the pilot's power analysis", "--choose": "a choice on validation pairs",
+           "--reread": "a sweep's paired tests, Holm-corrected (exploratory)"},
 )
 
 
@@ -95,9 +101,20 @@ def power(study: Path, delta: float) -> dict:
     return out
 
 
+def reread(folder: Path, pair_with: str = "td3") -> dict:
+    """Every learner cell of a sweep against the `pair_with` cell, on the test pairs, by
+    `family.reread` (one Holm family over all of them)."""
+    cells = [c for c in cells_of(folder) if not c.get("reference_policy")]
+    references = [c for c in cells if c["method"] == pair_with and not c["values"]]
+    if len(references) != 1:
+        raise ConfigError(f"PAIR_WITH={pair_with!r} names {len(references)} cells of {folder}; choose one of: "
+                          f"{', '.join(sorted({c['method'] for c in cells if not c['values']}))}")
+    return family.reread(cells, references[0])
+
+
 def main(argv: list[str]):
     def analyze(parsed: cli.Parsed):
-        which = [f for f in ("family", "power", "choose") if f"--{f}" in parsed.flags]
+        which = [f for f in ("family", "power", "choose", "reread") if f"--{f}" in parsed.flags]
         o = parsed.options
         study = Path(o.get("STUDY", "results/study"))
         if which == ["family"]:
@@ -122,9 +139,20 @@ def main(argv: list[str]):
             for cell, value, n in rows:
                 print(f"  {value:.4f}  ({n} seeds)  {cell}")
             return rows
-        raise ConfigError("give one of: family, power, choose")
+        if which == ["reread"]:
+            if "SWEEP" not in o:
+                raise ConfigError("reread needs SWEEP=<a sweep folder>")
+            sweep = Path(o["SWEEP"])
+            result = reread(sweep, o.get("PAIR_WITH", "td3"))
+            folder = Path(o.get("OUT", sweep))
+            records.write_json(folder / "reread.json", {**result, "versions": records.versions()})
+            text = family.markdown(result)
+            records.write_text(folder / "reread.md", text)
+            print(text)
+            return result
+        raise ConfigError("give one of: family, power, choose, reread")
 
-    argv = [f"--{a}" if a in ("family", "power", "choose") else a for a in argv]
+    argv = [f"--{a}" if a in ("family", "power", "choose", "reread") else a for a in argv]
     return cli.run(COMMAND, argv, analyze)
 
 

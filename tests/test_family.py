@@ -59,3 +59,28 @@ def test_the_family_refuses_validation_figures():
     with pytest.raises(ValueError, match="the analysis reads the test pairs"):
         family.analyse(cells)
     assert "| comparison | outcome |" in family.markdown(family.analyse(study(gap=0.1)))
+
+
+def test_reread_holds_every_learner_of_the_setting_against_the_reference_in_one_family(tmp_path):
+    import json
+
+    from experiments import analyze
+
+    cells = [c for c in study(gap=0.10) if (c["scene"], c["reward_mode"]) == ("static_maze", "dense")]
+    cells[-1]["id"] += "-agent.policy_delay=1"
+    cells.append({**cell("planner", "static_maze", "dense", [0.99]), "reference_policy": True})
+    (tmp_path / "cells").mkdir()
+    for c in cells:
+        (tmp_path / "cells" / f"{c['id']}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+    result = analyze.main(["reread", f"SWEEP={tmp_path}"])
+    # three learners beside td3 (icm, irm, the policy-delay arm) x (SR, detour timeouts); the planner is no learner
+    assert result["family_size"] == 6 and (tmp_path / "reread.md").is_file()
+    td3 = family.seed_values(cells[0], "success_rate")
+    irm = family.seed_values(cells[2], "success_rate")
+    row = [r for r in result["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]
+    assert row["p"] == pytest.approx(stats.paired_t(list(irm.values()), list(td3.values())).p)
+    smallest = min(result["tests"], key=lambda r: r["p"])
+    assert smallest["p_holm"] == pytest.approx(min(1.0, 6 * smallest["p"]))  # Holm's first step: p x m
+    assert row["verdict"] == "differs"
+    with pytest.raises(SystemExit):
+        analyze.main(["reread", f"SWEEP={tmp_path}", "PAIR_WITH=sac"])

@@ -73,22 +73,48 @@ def analyse(cells: list[dict], alpha: float = ALPHA) -> dict:
     """Every test of the family: per test its comparison, n, estimate, interval, raw p, the
     TOST p where it has a margin; then Holm over the family for the differences and for
     the equivalences, and the verdict."""
-    rows = []
-    for a, b, outcome in PRIMARY:
-        x, y = (seed_values(find(cells, m, outcome.scene, outcome.reward_mode), outcome.figure) for m in (a, b))
-        seeds = sorted(set(x) & set(y))
-        xa, ya = np.array([x[s] for s in seeds]), np.array([y[s] for s in seeds])
-        row = {"comparison": f"{a} - {b}", "outcome": outcome.name, "seeds": len(seeds), "mean_a": float(np.mean(xa)), "mean_b": float(np.mean(ya))}
-        if outcome.test == "mcnemar":
-            row.update(estimate=float(np.mean(xa) - np.mean(ya)), ci=None, p=stats.mcnemar_exact(xa, ya),
-                       learned=(int(xa.sum()), int(ya.sum())), fisher_p=stats.fisher_exact(int(xa.sum()), len(xa), int(ya.sum()), len(ya)))
-        else:
-            c = stats.paired_t(xa, ya)
-            row.update(estimate=c.mean, ci=list(c.ci), p=c.p, sd=c.sd, correlation=c.correlation)
-        if outcome.margin is not None:
-            e = stats.tost(xa, ya, outcome.margin, alpha)
-            row.update(margin=outcome.margin, tost_p=e.p, tost_ci=list(e.ci))
-        rows.append(row)
+    rows = [_test(find(cells, a, o.scene, o.reward_mode), find(cells, b, o.scene, o.reward_mode), o, f"{a} - {b}", alpha)
+            for a, b, o in PRIMARY]
+    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha),
+            "title": "Pre-registered family"}
+
+
+def reread(cells: list[dict], reference: dict, alpha: float = ALPHA) -> dict:
+    """An exploratory reading of one setting's cells (a finished sweep): every other learner
+    of the reference's scene and reward against `reference` on SR and on detour timeouts (the
+    trap probe: its seeds that learn), one Holm family over all of them, TOST with the
+    pre-registered margins."""
+    scene, reward_mode = reference["scene"], reference["reward_mode"]
+    sr = Outcome("SR", scene, reward_mode, "success_rate", 0.05, "paired_t")
+    second = (Outcome("trap seeds that learn", scene, reward_mode, "learned", None, "mcnemar") if scene == "trap_probe"
+              else Outcome("detour timeouts", scene, reward_mode, "detour_timeouts", 16.0, "paired_t"))
+    outcomes = (sr, second)
+    others = [c for c in cells if c is not reference and not c.get("reference_policy")
+              and (c["scene"], c["reward_mode"]) == (reference["scene"], reference["reward_mode"])]
+    rows = [_test(c, reference, o, f"{c['id']} - {reference['id']}", alpha) for o in outcomes for c in others]
+    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha),
+            "title": "Exploratory reading"}
+
+
+def _test(cell_a: dict, cell_b: dict, outcome: Outcome, comparison: str, alpha: float) -> dict:
+    x, y = seed_values(cell_a, outcome.figure), seed_values(cell_b, outcome.figure)
+    seeds = sorted(set(x) & set(y))
+    xa, ya = np.array([x[s] for s in seeds]), np.array([y[s] for s in seeds])
+    row = {"comparison": comparison, "outcome": outcome.name, "seeds": len(seeds), "mean_a": float(np.mean(xa)), "mean_b": float(np.mean(ya))}
+    if outcome.test == "mcnemar":
+        row.update(estimate=float(np.mean(xa) - np.mean(ya)), ci=None, p=stats.mcnemar_exact(xa, ya),
+                   learned=(int(xa.sum()), int(ya.sum())), fisher_p=stats.fisher_exact(int(xa.sum()), len(xa), int(ya.sum()), len(ya)))
+    else:
+        c = stats.paired_t(xa, ya)
+        row.update(estimate=c.mean, ci=list(c.ci), p=c.p, sd=c.sd, correlation=c.correlation)
+    if outcome.margin is not None:
+        e = stats.tost(xa, ya, outcome.margin, alpha)
+        row.update(margin=outcome.margin, tost_p=e.p, tost_ci=list(e.ci))
+    return row
+
+
+def _correct(rows: list[dict], alpha: float) -> list[dict]:
+    """Holm over the rows' differences and, separately, over their equivalence tests."""
     key = lambda r: f"{r['comparison']} | {r['outcome']}"
     differences = stats.holm({key(r): r["p"] for r in rows}, alpha)
     equivalences = stats.holm({key(r): r["tost_p"] for r in rows if "tost_p" in r}, alpha)
@@ -97,7 +123,7 @@ def analyse(cells: list[dict], alpha: float = ALPHA) -> dict:
         if "tost_p" in r:
             r["tost_p_holm"], r["equivalent"] = equivalences[key(r)]["p_holm"], equivalences[key(r)]["rejected"]
         r["verdict"] = ("differs" if r["differs"] else f"equivalent within +-{_margin_text(r)}" if r.get("equivalent") else "not resolved")
-    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": rows}
+    return rows
 
 
 def _margin_text(row: dict) -> str:
@@ -106,7 +132,7 @@ def _margin_text(row: dict) -> str:
 
 def markdown(result: dict) -> str:
     """The family as a table: estimate [95 % interval], raw and Holm p, TOST, verdict."""
-    lines = [f"Pre-registered family: {result['family_size']} tests, Holm-corrected at alpha {result['alpha']} (differences) and, "
+    lines = [f"{result.get('title', 'Pre-registered family')}: {result['family_size']} tests, Holm-corrected at alpha {result['alpha']} (differences) and, "
              f"separately, for the equivalence tests (TOST); test pairs; a trap-probe seed has learned at test SR >= {100 * result['learned_threshold']:.0f} %.", "",
              "| comparison | outcome | seeds | A | B | A - B [95 % CI] | p | p (Holm) | TOST p (Holm) | verdict |",
              "|---|---|---|---|---|---|---|---|---|---|"]
