@@ -159,17 +159,18 @@ def test_the_env_names_its_command_slots(get_env):
 
 
 def agent_with(**overrides):
+    """irm_td3 on the point env (its registry default holds the bonus at a share; share=0 gives a fixed weight)."""
     config = make_config("test", algo="irm_td3", **overrides)
     return make_agent(config, PointGoal()), config
 
 
 def test_weight_schedule_constant_and_linear():
-    agent, config = agent_with(intrinsic=dict(weight=0.4, schedule="linear", decay_steps=1000))
+    agent, config = agent_with(intrinsic=dict(share=0.0, weight=0.4, schedule="linear", decay_steps=1000))
     h = config.hyper()
     state = agent.intrinsic.init(jax.random.PRNGKey(0), 4, h.intrinsic)
     got = [float(agent.intrinsic_weight(h, jp.int32(t), state)) for t in (0, 250, 1000, 5000)]
     np.testing.assert_allclose(got, [0.4, 0.3, 0.0, 0.0], atol=1e-7)
-    agent, config = agent_with(**{"intrinsic.weight": 0.4})
+    agent, config = agent_with(**{"intrinsic.share": 0.0, "intrinsic.weight": 0.4})
     assert float(agent.intrinsic_weight(config.hyper(), jp.int32(10**6), state)) == pytest.approx(0.4)
 
 
@@ -193,7 +194,7 @@ def replayed(n=16, seed=3):
 
 @pytest.mark.parametrize("source", ["stored", "recomputed"])
 def test_the_critic_learns_stored_or_recomputed_bonuses_with_their_weight(source):
-    agent, config = agent_with(intrinsic=dict(weight=0.5, reward=source), agent=dict(n_step=1))
+    agent, config = agent_with(intrinsic=dict(share=0.0, weight=0.5, reward=source), agent=dict(n_step=1))
     h = config.hyper()
     state = jax.jit(agent.init)(jax.random.PRNGKey(0), h)
     b = replayed()._replace(step_intrinsic=None, step_terminal=None)
@@ -304,3 +305,12 @@ def test_the_share_mode_holds_the_measured_share(point_run):
     bonus = sum(float(m["sum/reward_intrinsic_abs"]) for m in late)
     external = sum(float(m["sum/reward_external_abs"]) for m in late)
     assert bonus / (bonus + external) == pytest.approx(0.3, abs=0.06)
+
+
+def test_the_bonus_methods_start_at_a_share_and_a_weight_needs_share_zero():
+    assert make_config("test", algo="irm_td3").intrinsic.share == make_config("test", algo="icm_td3").intrinsic.share == 0.1
+    agent, config = agent_with(intrinsic=dict(weight=7.0))  # a weight alone does not leave the share mode
+    h = config.hyper()
+    state = agent.intrinsic.init(jax.random.PRNGKey(0), 4, h.intrinsic)
+    state = state.replace(ext_abs_rms=state.ext_abs_rms._replace(mean=jp.float32(2.0)), bonus_abs_rms=state.bonus_abs_rms._replace(mean=jp.float32(1.0)))
+    assert float(agent.intrinsic_weight(h, jp.int32(0), state)) == pytest.approx(0.1 / 0.9 * 2.0, rel=1e-5)
