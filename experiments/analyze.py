@@ -37,7 +37,7 @@ COMMAND = cli.Command(
     options={"STUDY": cli.Option("the study's folder of sweeps (default results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
              "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
              "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family and reread write"),
-             "PAIR_WITH": cli.Option("reread: the reference cell, a method without fields (default td3)")},
+             "PAIR_WITH": cli.Option("reread: the reference, a cell id or a method (its cell without fields; default td3)")},
     flags={"--family": "the pre-registered family", "--power": "the pilot's power analysis", "--choose": "a choice on validation pairs",
            "--reread": "a sweep's paired tests, Holm-corrected (exploratory)"},
 )
@@ -102,13 +102,13 @@ def power(study: Path, delta: float) -> dict:
 
 
 def reread(folder: Path, pair_with: str = "td3") -> dict:
-    """Every learner cell of a sweep against the `pair_with` cell, on the test pairs, by
-    `family.reread` (one Holm family over all of them)."""
+    """Every learner cell of a sweep against the `pair_with` cell (a cell's id, or a method:
+    its cell without fields), on the test pairs, by `family.reread` (one Holm family)."""
     cells = [c for c in cells_of(folder) if not c.get("reference_policy")]
-    references = [c for c in cells if c["method"] == pair_with and not c["values"]]
+    references = [c for c in cells if c["id"] == pair_with] or [c for c in cells if c["method"] == pair_with and not c["values"]]
     if len(references) != 1:
         raise ConfigError(f"PAIR_WITH={pair_with!r} names {len(references)} cells of {folder}; choose one of: "
-                          f"{', '.join(sorted({c['method'] for c in cells if not c['values']}))}")
+                          f"{', '.join(sorted(c['id'] for c in cells))}")
     return family.reread(cells, references[0])
 
 
