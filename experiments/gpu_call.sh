@@ -10,7 +10,7 @@ out=${1:?OUT}
 stages=${2:-"lidar ttr"}
 py=${PYTHON:-python3}
 target=${TARGET:-0.9}
-candidate=${GPU_CANDIDATE:-"hidden=256,256 learner.actor_lr=1e-3 learner.critic_lr=1e-3 intrinsic.lr=1e-3 learner.updates_per_step=4"}
+candidate=${GPU_CANDIDATE:-"hidden=256,256 agent.actor_lr=1e-3 agent.critic_lr=1e-3 intrinsic.lr=1e-3 agent.updates_per_step=4"}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$out/gpu.txt" 2>&1
 for stage in $stages; do

@@ -6,9 +6,9 @@ modes x fields given as lists, and writes Table 1, its paired comparisons and fi
         [EPISODES=n] [PAIR_WITH=td3] [EVAL_SCENES=...] [BUDGET_S=0] [OUT=results] [--ray [ADDRESS]]
         [field=value ...] [field='v1|v2' ...]
 
-Any training field (`python -m irm_nav.train --help`: `learner.actor_lr`, `intrinsic.weight`,
+Any training field (`python -m irm_nav.train --help`: `agent.actor_lr`, `intrinsic.share`,
 `env.max_steps`, ...) is set for every run; values separated by | make it an axis of the grid.
-A method may carry its own fields, `td3:learner.policy_delay=1`. Seed s trains what
+A method may carry its own fields, `td3:agent.policy_delay=1`. Seed s trains what
 `python -m irm_nav.train SEED=s` trains. A cell's seeds, and cells that differ only in
 traced fields (learning rates, noises, the intrinsic weight), train in one compiled program.
 A rerun skips the cells already saved; BUDGET_S starts no program after that many seconds
