@@ -1,8 +1,8 @@
 """`python -m experiments.analyze`: the study's analyses, from its saved cells.
 
-    python -m experiments.analyze family [STUDY=results/study] [OUT=<STUDY>/family]
-    python -m experiments.analyze power [STUDY=results/study] [DELTA=0.05]
-    python -m experiments.analyze choose SWEEP=results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
+    python -m experiments.analyze family [STUDY=docs/data/results/study] [OUT=<STUDY>/family]
+    python -m experiments.analyze power [STUDY=docs/data/results/study] [DELTA=0.05]
+    python -m experiments.analyze choose SWEEP=docs/data/results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
     python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [OUT=<SWEEP>]
 
 family   the pre-registered family of primary comparisons (irm_nav/evaluation/family.py) on
@@ -32,9 +32,9 @@ from irm_nav.evaluation import family, stats
 from irm_nav.typed_config import ConfigError, coerce
 
 COMMAND = cli.Command(
-    usage="python -m experiments.analyze family|power|choose|reread [STUDY=results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
+    usage="python -m experiments.analyze family|power|choose|reread [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
     doc=__doc__,
-    options={"STUDY": cli.Option("the study's folder of sweeps (default results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
+    options={"STUDY": cli.Option("the study's folder of sweeps (default docs/data/results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
              "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
              "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family and reread write"),
              "PAIR_WITH": cli.Option("reread: the reference, a cell id or a method (its cell without fields; default td3)")},
@@ -116,7 +116,7 @@ def main(argv: list[str]):
     def analyze(parsed: cli.Parsed):
         which = [f for f in ("family", "power", "choose", "reread") if f"--{f}" in parsed.flags]
         o = parsed.options
-        study = Path(o.get("STUDY", "results/study"))
+        study = Path(o.get("STUDY", "docs/data/results/study"))
         if which == ["family"]:
             cells = [c for name in ("dense", "sparse", "trap") for c in cells_of(study / name)]
             result = family.analyse(cells)

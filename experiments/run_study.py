@@ -1,13 +1,14 @@
 """`python -m experiments.run_study`: the study of docs/RESULTS.md end to end, its choices made
 by the pre-registered rules from the validation pairs (experiments/analyze.py), resumable.
 
-    python -m experiments.run_study [OUT=results/study] [MAX_SEEDS=32] [UNTIL=pilot|variants|e1|sparse|trap|dense]
+    python -m experiments.run_study [OUT=docs/data/results/study] [MAX_SEEDS=32] [UNTIL=pilot|variants|e1|sparse|trap|dense]
 
 In order: the pilot (pair draws and the number of seeds from its power analysis), the
 bonus variants on the trap probe (the variant), E1 (the share), then the family's sweeps
 (sparse, trap, dense) and the family's analysis. Each part is `experiments/study.sh PART`
 with the choices so far; a rerun skips the cells already saved and makes the same choices
-from them. The choices go to OUT/choices.json as they are made.
+from them. The choices go to OUT/choices.json as they are made. The default folder is in the
+repository, so that the cells one machine finishes are committed and the next resumes from them.
 """
 
 from __future__ import annotations
@@ -30,9 +31,9 @@ VARIANTS = {  # the variants sweep's irm_td3 arms -> the VARIANT fields of the p
 }
 TIE = 0.01  # a variant within this much validation SR of the paper's episodic one does not replace it
 COMMAND = cli.Command(
-    usage="python -m experiments.run_study [OUT=results/study] [MAX_SEEDS=32] [UNTIL=<part>]",
+    usage="python -m experiments.run_study [OUT=docs/data/results/study] [MAX_SEEDS=32] [UNTIL=<part>]",
     doc=__doc__,
-    options={"OUT": cli.Option("the study's folder (default results/study)"), "MAX_SEEDS": cli.Option("the most seeds per cell (default 32)"),
+    options={"OUT": cli.Option("the study's folder (default docs/data/results/study)"), "MAX_SEEDS": cli.Option("the most seeds per cell (default 32)"),
              "UNTIL": cli.Option(f"stop after this part: {', '.join(PARTS)} (default: all, then the family's analysis)")},
 )
 
@@ -61,7 +62,7 @@ def choose_share(out: Path) -> float:
 def main(argv: list[str]):
     def run(parsed: cli.Parsed):
         o = parsed.options
-        out = Path(o.get("OUT", "results/study"))
+        out = Path(o.get("OUT", "docs/data/results/study"))
         max_seeds = coerce("MAX_SEEDS", o.get("MAX_SEEDS", "32"), int)
         until = o.get("UNTIL", PARTS[-1])
         if until not in PARTS:

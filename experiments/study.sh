@@ -18,13 +18,13 @@
 #       trap      the primary family on the trap probe (sparse), the reference rows
 #       reference the reference policies on every scene (and procedural_maze's held-out mazes)
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
-#   OUT=folder (default results/study), BUDGET_S=s (start no program after s seconds; rerun the
+#   OUT=folder (default docs/data/results/study), BUDGET_S=s (start no program after s seconds; rerun the
 #   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
 #   SHARE=s VARIANT="..." (the bonus chosen on validation, for e1, dense, sparse, trap), DRAWS=episode|time
 #   (the pair draws chosen by the pilot, for every part after it).
 set -eu
 part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference}
-out=${OUT:-results/study}
+out=${OUT:-docs/data/results/study}
 py=${PYTHON:-python3}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
 share=${SHARE:-0.1}
