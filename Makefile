@@ -20,9 +20,10 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@
 
-# the tests also run a sweep on a local Ray instance (the `distributed` extra)
+# the tests also run a sweep on a local Ray instance (the `distributed` extra) and export and
+# replay a policy (the `deploy` extra)
 $(VENV)/.installed-distributed: $(VENV)/.installed
-	$(PY) -m pip install -q -e '.[test,distributed]'
+	$(PY) -m pip install -q -e '.[test,distributed,deploy]'
 	touch $@
 
 # two workers (pytest-xdist): XLA compiles a program on one core, so one pytest process

@@ -9,13 +9,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # The package's layers, lowest first: a module imports only from its own layer's package
 # or from the layers below it (docs/DESIGN.md). Utilities, the simulator, the test protocol,
-# the agents, training, the sweep, the command-line parser, the `make train` command.
+# the agents, training, deployment on a robot, the sweep, the command-line parser, the `make train` command.
 LAYERS = (
     ("irm_nav.typed_config", "irm_nav.records"),
     ("irm_nav.envs",),
     ("irm_nav.evaluation",),
     ("irm_nav.agents",),
     ("irm_nav.training",),
+    ("irm_nav.deploy",),
     ("irm_nav.sweep",),
     ("irm_nav.cli",),
     ("irm_nav.train", "irm_nav"),
