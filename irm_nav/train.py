@@ -30,7 +30,7 @@ COMMAND = cli.Command(
                               "it counts all their devices: docs/SWEEP.md, Scaling out)", "devices"),
         "PRESET": cli.Option("gpu | cpu | paper | test; default: gpu on a GPU, cpu otherwise (irm_nav/training/config.py)"),
         "OUT": cli.Option("the folder of run folders (default runs)"),
-        "RUN": cli.Option("the run folder's name (default <env>-<algo>-s<seed>)"),
+        "RUN": cli.Option("the run folder's name (default <env>-<algo>-s<seed>, <env>-<algo>-<robot>-s<seed> for a robot other than p3dx)"),
         "CACHE": cli.Option("the persistent compilation cache: a folder, or off (default ~/.cache/irm_nav/jax)"),
     },
     flags={"--resume": "continue OUT/RUN from its last checkpoint, with its saved config"},

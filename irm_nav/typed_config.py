@@ -5,7 +5,8 @@ A config class lists its fields with types, defaults and a trailing comment each
 A field may itself be a config (a group: `TrainConfig.agent`). `replace_checked` applies
 overrides, by name or by dotted path into groups ("agent.batch_size"), or a dict for a
 whole group, with a one-line error for unknown fields, wrong types and bad choices, before
-anything compiles. `to_dict` / `from_dict` turn a config into JSON-ready dicts and back.
+anything compiles. A config whose fields' defaults depend on another field's value defines
+`follow(before, given)`, which brings them along after a change (NavConfig's follow `robot`). `to_dict` / `from_dict` turn a config into JSON-ready dicts and back.
 
 Traced fields. A field annotated `Traced` (a float) is carried into the compiled programs
 as a traced scalar, so that `jax.vmap` can train several of its values in one program; every
@@ -100,6 +101,9 @@ def replace_checked(config, **overrides):
         base = cleaned.get(name, getattr(config, name))
         cleaned[name] = _prefixed(name, lambda: replace_checked(base, **group))
     new = dataclasses.replace(config, **cleaned)
+    follow = getattr(new, "follow", None)
+    if follow is not None:
+        new = follow(config, set(cleaned))
     check = getattr(new, "check", None)
     if check is not None:
         check()

@@ -60,23 +60,27 @@ def test_both_planners_are_deterministic(trap):
         np.testing.assert_array_equal(a["steps"], b["steps"])
 
 
-def footprint_hits(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Whether each point (P, 2) lies in the footprint rectangle at a pose (x, y, yaw), in numpy."""
+def footprint_hits(points: np.ndarray, pose: np.ndarray, spec: robot.RobotSpec) -> np.ndarray:
+    """Whether each point (P, 2) lies in the robot's footprint rectangle at a pose (x, y, yaw), in numpy."""
     c, s = np.cos(pose[2]), np.sin(pose[2])
     rel = points - pose[:2]
-    local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=-1) - np.array(robot.FOOTPRINT_CENTER)
-    return np.all(np.abs(local) <= np.array(robot.FOOTPRINT_HALF), axis=-1)
+    local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=-1) - np.array(spec.footprint_center)
+    return np.all(np.abs(local) <= np.array(spec.footprint_half), axis=-1)
 
 
-def test_dwa_never_picks_a_command_whose_arc_hits_what_the_lidar_sees(get_env):
-    env = envs.make("empty", normalize_obs=True)
+NEAR = {"p3dx": (0.4, 3.0), "turtlebot3": (0.15, 1.0)}  # m from the lidar: where the test's obstacles stand
+
+
+@pytest.mark.parametrize("robot_name", robot.ROBOTS)
+def test_dwa_never_picks_a_command_whose_arc_hits_what_the_lidar_sees(robot_name):
+    env = envs.make("empty", normalize_obs=True, robot=robot_name)
     cfg, config = env.config, dwa.DWAConfig(margin=0.0)
     rng = np.random.default_rng(0)
     choose = jax.jit(lambda o: dwa.choose(o, env, config))
     picked_moving = filtered = 0
     for _ in range(40):
-        near = rng.uniform(size=cfg.n_bins) < 0.4  # a few obstacles 0.4-3 m away
-        sectors = np.where(near, rng.uniform(0.4, 3.0, cfg.n_bins), cfg.lidar_max_range)
+        near = rng.uniform(size=cfg.n_bins) < 0.4  # a few obstacles, some within what the robot's 1 s arcs reach
+        sectors = np.where(near, rng.uniform(*NEAR[robot_name], cfg.n_bins), cfg.lidar_max_range)
         sectors = np.minimum(sectors, cfg.lidar_max_range)
         distance, heading = rng.uniform(1.0, 6.0), rng.uniform(-np.pi, np.pi)
         command = np.array([rng.uniform(0.0, cfg.v_max), rng.uniform(-cfg.w_max, cfg.w_max)])
@@ -87,9 +91,10 @@ def test_dwa_never_picks_a_command_whose_arc_hits_what_the_lidar_sees(get_env):
         # what it sees, rebuilt independently: each sector's range at its centre angle, from the lidar
         angles = -0.5 * np.radians(cfg.lidar_fov_deg) + (np.arange(cfg.n_bins) + 0.5) * np.radians(cfg.lidar_fov_deg) / cfg.n_bins
         near = sectors < cfg.lidar_max_range - 1e-3
-        points = np.stack([dwa.LIDAR_OFFSET + sectors * np.cos(angles), sectors * np.sin(angles)], axis=-1)[near]
+        mount = np.asarray(env.mj_model.site("lidar").pos[:2])  # the lidar's place on the robot, from its MJCF file
+        points = np.stack([mount[0] + sectors * np.cos(angles), mount[1] + sectors * np.sin(angles)], axis=-1)[near]
         times = np.linspace(0.0, config.horizon, config.arc_steps + 1)[1:]
-        hit = any(footprint_hits(points, robot.unicycle_pose(0.0, 0.0, 0.0, float(v), float(w), t)).any() for t in times)
+        hit = any(footprint_hits(points, robot.unicycle_pose(0.0, 0.0, 0.0, float(v), float(w), t), env.robot).any() for t in times)
         if decision["admissible"].any():
             assert not hit, (sectors, v, w)
             picked_moving += v > 0.05

@@ -9,7 +9,6 @@ import pytest
 from jax import numpy as jp
 
 from irm_nav import envs
-from irm_nav.envs import robot
 from irm_nav.envs import sensors
 from irm_nav.envs.dynamic_obstacles import LOOP, PARKED, STRAIGHT
 from irm_nav.envs.nav_env import PARKED_XY
@@ -164,6 +163,6 @@ def test_an_obstacle_driving_into_a_standing_robot_is_a_collision(scene):
     states = states.replace(pipeline_state=data)
     _, (_, outcome) = roll(states)
     first = np.argmax(np.asarray(outcome) == envs.COLLISION, axis=0) + 1  # steps are 1-based
-    gap_closes = (start_y - 0.2 - robot.FOOTPRINT_HALF[1]) / 0.5
+    gap_closes = (start_y - 0.2 - env.robot.footprint_half[1]) / 0.5
     np.testing.assert_array_equal(first, np.ceil(gap_closes / env.config.control_dt - 1e-4).astype(int))
     assert (np.asarray(outcome)[first - 2, np.arange(BATCH)] == envs.RUNNING).all()

@@ -104,3 +104,86 @@ def test_beam_layout_is_symmetric_and_front_facing():
     angles = sensors.beam_angles(180, np.pi)
     np.testing.assert_allclose(angles, -angles[::-1], atol=1e-12)
     assert angles.min() > -np.pi / 2 and angles.max() < np.pi / 2
+
+
+def mj_ray_nominal(env, d: mujoco.MjData, yaw_deg: float = 0.0) -> np.ndarray:
+    """An oracle that knows nothing of the env's beam layout: MuJoCo's mj_ray along the
+    beams of the config's fov and beam count, each centred in its slice of the fov (by
+    hand), turned by `yaw_deg` about the lidar site's z; returns nearer than the min range
+    and misses read the max range."""
+    cfg = env.config
+    site = env.mj_model.site("lidar").id
+    origin = d.site_xpos[site].copy()
+    rotation = d.site_xmat[site].reshape(3, 3)
+    out = []
+    for i in range(cfg.lidar_beams):
+        angle = np.radians(-0.5 * cfg.lidar_fov_deg + (i + 0.5) * cfg.lidar_fov_deg / cfg.lidar_beams + yaw_deg)
+        direction = rotation @ np.array([np.cos(angle), np.sin(angle), 0.0])
+        dist = mujoco.mj_ray(env.mj_model, d, origin, direction, GEOMGROUP, 1, -1, np.zeros(1, np.int32))
+        out.append(cfg.lidar_max_range if dist < cfg.lidar_min_range or dist > cfg.lidar_max_range else dist)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", envs.names())
+def test_turtlebot_lidar_matches_mj_ray_in_every_scene(get_env, name):
+    # the LDS-01: 360 beams all round from the scan centre 0.032 m behind the axle, 3.5 m
+    c = get_env(name, robot="turtlebot3")
+    cfg = c.env.config
+    assert (cfg.lidar_beams, cfg.lidar_fov_deg, cfg.lidar_max_range, cfg.lidar_min_range) == (360, 360.0, 3.5, 0.12)
+    states = c.reset_batch(jax.random.split(jax.random.PRNGKey(7), 8))
+    ranges = jax.vmap(c.lidar, in_axes=(0, None))(states.pipeline_state, jax.random.PRNGKey(0))
+    hits = 0
+    for i in range(8):
+        data = jax.tree.map(lambda x: x[i], states.pipeline_state)
+        d = to_mujoco(c.env, data)
+        site = d.site_xpos[c.env.mj_model.site("lidar").id]
+        base = d.xpos[c.env.mj_model.body("base").id]
+        np.testing.assert_allclose(site - base, [-0.032 * np.cos(float(c.env.base_pose(data)[1])), -0.032 * np.sin(float(c.env.base_pose(data)[1])), 0.182], atol=1e-5)
+        oracle = mj_ray_nominal(c.env, d)
+        np.testing.assert_allclose(np.asarray(ranges[i]), oracle, atol=1e-3)
+        hits += np.sum(oracle < cfg.lidar_max_range)
+    assert hits > 0  # walls within 3.5 m are seen
+
+
+def test_turtlebot_lidar_loses_returns_nearer_than_its_min_range(get_env):
+    # 0.10 m from the east wall's inner face (x = 4.95) to the scan centre, facing it: the
+    # beams straight ahead meet the wall below 0.12 m and read the max range; those that
+    # meet it farther (at angles beyond acos(0.10 / 0.12) = 33.6 deg) read the distance
+    from tests.conftest import place
+
+    c = get_env("empty", robot="turtlebot3")
+    x = 4.95 - 0.10 + 0.032  # the axle, so that the scan centre is 0.10 m from the wall
+    state = place(c.env, c.reset(jax.random.PRNGKey(0)), x, 0.0, 0.0, goal=(0.0, 0.0))
+    ranges = np.asarray(c.lidar(state.pipeline_state, jax.random.PRNGKey(0)))
+    angles = sensors.beam_angles(360, 2 * np.pi)
+    facing = np.abs(angles) < np.radians(90)
+    to_wall = 0.10 / np.cos(angles[facing])
+    expected = np.where((to_wall >= 0.12) & (to_wall <= 3.5), to_wall, 3.5)
+    np.testing.assert_allclose(ranges[facing][np.abs(angles[facing]) < np.radians(60)], expected[np.abs(angles[facing]) < np.radians(60)], atol=1e-4)
+    assert (ranges[np.abs(angles) < np.radians(33)] == 3.5).all() and (ranges[(np.abs(angles) > np.radians(34)) & (np.abs(angles) < np.radians(60))] < 0.2).all()
+
+
+@pytest.mark.parametrize("yaw_deg", [7.0, -30.0])
+def test_a_turned_scanner_matches_mj_ray_at_the_turned_directions(get_env, yaw_deg):
+    c = get_env("static_maze", lidar_yaw_deg=yaw_deg)
+    states = c.reset_batch(jax.random.split(jax.random.PRNGKey(5), 4))
+    ranges = jax.vmap(c.lidar, in_axes=(0, None))(states.pipeline_state, jax.random.PRNGKey(0))
+    straight = get_env("static_maze")
+    for i in range(4):
+        data = jax.tree.map(lambda x: x[i], states.pipeline_state)
+        d = to_mujoco(c.env, data)
+        np.testing.assert_allclose(np.asarray(ranges[i]), mj_ray_nominal(c.env, d, yaw_deg), atol=1e-3)
+        assert np.abs(np.asarray(ranges[i]) - mj_ray_nominal(c.env, d)).max() > 0.05  # the turn changed what it sees
+    # the sectors keep their nominal angles: the pooled scan of a turned scanner is the pool of its beams
+    assert np.array_equal(c.env.lidar.sector_beams, straight.env.lidar.sector_beams)
+
+
+def test_lidar_obs_range_rescales_the_normalised_sectors(get_env):
+    # a policy trained on a 10 m lidar reads a 3.5 m one in its own units: metres over 10
+    own, kept = get_env("empty", robot="turtlebot3", normalize_obs=True), get_env("empty", robot="turtlebot3", normalize_obs=True, lidar_obs_range=10.0)
+    raw = get_env("empty", robot="turtlebot3")
+    key = jax.random.PRNGKey(2)
+    a, b, r = (np.asarray(x.reset(key).obs) for x in (own, kept, raw))
+    np.testing.assert_allclose(a[:20], r[:20] / 3.5, rtol=1e-6)
+    np.testing.assert_allclose(b[:20], r[:20] / 10.0, rtol=1e-6)
+    np.testing.assert_array_equal(a[20:], b[20:])

@@ -13,7 +13,6 @@ from scipy import ndimage
 
 from irm_nav import envs
 from irm_nav.envs import maze
-from irm_nav.envs import robot
 from irm_nav.envs.nav_env import PARKED_XY
 from irm_nav.evaluation.geodesic import FreeSpaceGrid
 
@@ -76,7 +75,7 @@ def test_free_space_of_each_layout_is_one_region(get_env):
     axis = LO[0] + (np.arange(int(SIZE / cell)) + 0.5) * cell
     grid = np.stack(np.meshgrid(axis, axis, indexing="ij"), -1)
     for walls in env.mazes[:20]:
-        free = rectangle_distance(grid, *wall_boxes(walls, env.config.maze_cells)).min(axis=-1) >= robot.FOOTPRINT_HALF[1]
+        free = rectangle_distance(grid, *wall_boxes(walls, env.config.maze_cells)).min(axis=-1) >= env.robot.footprint_half[1]
         _, regions = ndimage.label(free)
         assert regions == 1 and free.mean() > 0.6
 

@@ -86,7 +86,7 @@ def mujoco_oracle(env, data, friction: float, mass: float, action: np.ndarray, s
     command, setpoint = np.asarray(robot.action_to_command(action, cfg.v_max, cfg.w_max)), np.zeros(2)
     for _ in range(steps * cfg.resolved_substeps()):
         setpoint = np.asarray(robot.ramp(setpoint, command, max_step))
-        d.ctrl[:] = np.asarray(robot.wheel_speeds(*setpoint))
+        d.ctrl[:] = np.asarray(robot.wheel_speeds(*setpoint, env.robot))
         mujoco.mj_step(model, d)
     return d.qpos[:2].copy()
 

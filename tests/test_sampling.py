@@ -12,6 +12,11 @@ from irm_nav.envs import robot
 N = 10_000
 
 
+def robot_overrides(name: str) -> dict:
+    """The env overrides of robot `name`: none for the P3DX, so that its envs are the ones the other tests build."""
+    return {} if name == "p3dx" else {"robot": name}
+
+
 def numpy_clearance(model: mujoco.MjModel, points: np.ndarray, movable=False) -> np.ndarray:
     """Distance from points to the nearest static box wall, computed plainly."""
     data = mujoco.MjData(model)
@@ -28,9 +33,10 @@ def numpy_clearance(model: mujoco.MjModel, points: np.ndarray, movable=False) ->
     return best
 
 
+@pytest.mark.parametrize("robot_name", robot.ROBOTS)
 @pytest.mark.parametrize("name", envs.names())
-def test_start_goal_samples(get_env, name):
-    c = get_env(name)
+def test_start_goal_samples(get_env, name, robot_name):
+    c = get_env(name, **robot_overrides(robot_name))
     env, cfg = c.env, c.env.config
     starts, goals = (np.asarray(x) for x in jax.jit(jax.vmap(env.sample_start_goal))(jax.random.split(jax.random.PRNGKey(0), N)))
     assert numpy_clearance(env.mj_model, starts).min() >= cfg.start_clearance - 1e-5
@@ -46,13 +52,15 @@ def test_start_goal_samples(get_env, name):
     cell = min(1.0, float(np.sqrt(np.prod(env.start_hi - env.start_lo) / 120)))
     cells = np.unique(np.floor(starts / cell).astype(int), axis=0)
     assert len(cells) >= 60
-    # the footprint is clear of every wall at any yaw (start clearance exceeds its circumradius)
-    assert cfg.start_clearance > np.hypot(abs(robot.FOOTPRINT_CENTER[0]) + robot.FOOTPRINT_HALF[0], robot.FOOTPRINT_HALF[1])
+    # the footprint is clear of every wall at any yaw (start clearance exceeds its reach from the axle)
+    (cx, cy), (hx, hy) = env.robot.footprint_center, env.robot.footprint_half
+    assert cfg.start_clearance > np.hypot(abs(cx) + hx, abs(cy) + hy)
 
 
-def test_reset_never_starts_in_collision(get_env):
+@pytest.mark.parametrize("robot_name", robot.ROBOTS)
+def test_reset_never_starts_in_collision(get_env, robot_name):
     for name in envs.names():
-        c = get_env(name)
+        c = get_env(name, **robot_overrides(robot_name))
         states = c.reset_batch(jax.random.split(jax.random.PRNGKey(1), 256))
         collided = jax.vmap(c.env.in_collision)(states.pipeline_state)
         assert not np.asarray(collided).any()

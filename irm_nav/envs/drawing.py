@@ -9,7 +9,6 @@ import numpy as np
 from matplotlib.patches import Circle, Polygon
 
 from irm_nav.envs import geometry
-from irm_nav.envs import robot
 
 
 def draw_scene(ax, env, data, ranges=None, trail_s: float = 0.0) -> None:
@@ -40,9 +39,10 @@ def draw_scene(ax, env, data, ranges=None, trail_s: float = 0.0) -> None:
             ax.plot([origin[0], end[0]], [origin[1], end[1]], color="tab:red", alpha=0.15, lw=0.6)
         hit = ranges < env.config.lidar_max_range
         ax.scatter(hits[hit, 0], hits[hit, 1], s=4, color="tab:red", zorder=3)
-    corners = np.asarray(geometry.footprint_corners(pos, yaw, robot.FOOTPRINT_CENTER, robot.FOOTPRINT_HALF))
+    corners = np.asarray(geometry.footprint_corners(pos, yaw, env.robot.footprint_center, env.robot.footprint_half))
     ax.add_patch(Polygon(corners, closed=True, color="tab:blue", alpha=0.8, zorder=4))
-    ax.arrow(pos[0], pos[1], 0.35 * np.cos(yaw), 0.35 * np.sin(yaw), width=0.03, color="white", zorder=5)
+    arrow = 1.5 * env.robot.footprint_half[0]  # the heading's arrow, scaled to the robot
+    ax.arrow(pos[0], pos[1], arrow * np.cos(yaw), arrow * np.sin(yaw), width=0.13 * arrow, color="white", zorder=5)
     goal = np.asarray(env.goal_position(data))
     ax.add_patch(Circle(goal, env.config.goal_radius, color="tab:green", alpha=0.6, zorder=3))
     lo, hi = env.arena_lo, env.arena_hi

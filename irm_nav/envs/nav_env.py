@@ -1,4 +1,5 @@
-"""The navigation task shared by every scene: a P3DX in an MJX scene reaching a goal.
+"""The navigation task shared by every scene: a robot (`robot`: the Pioneer 3-DX or the
+TurtleBot3 Burger, irm_nav/envs/robot.py) in an MJX scene reaching a goal.
 
 Outline of one control step (`NavEnv.step`):
   action in [-1, 1]^2 -> (v, w) [-> held back one step with action_latency=1] -> moving
@@ -37,6 +38,7 @@ from mujoco import mjx
 
 from irm_nav.envs import geometry, observation, reward, robot, sensors
 from irm_nav.envs.model import NUSERDATA, SCENES, load_model
+from irm_nav.envs.robot import RobotName
 from irm_nav.typed_config import ConfigError, require, require_range
 
 
@@ -47,6 +49,7 @@ _ODOMETER, _V_PREV, _W_PREV, _V_SET, _W_SET, _LAYOUT, _FRICTION, _MASS = range(N
 # A contact's friction is the larger of its two geoms' (the caster's priority keeps it
 # frictionless), so a drawn wheel-floor friction is written to both sides.
 _TRACTION_GEOMS = ("floor", "wheel_left_contact", "wheel_right_contact")
+_ROBOT = robot.P3DX.defaults  # the defaults of the fields that follow `robot` (robot.FOLLOWING)
 # Where unused mocap obstacles wait: beyond any lidar range and any footprint.
 PARKED_XY = (1000.0, 1000.0)
 _SAFE_POINTS = 1024  # fallback start / goal points kept per layout
@@ -54,19 +57,29 @@ _SAFE_POINTS = 1024  # fallback start / goal points kept per layout
 
 @dataclasses.dataclass(frozen=True)
 class NavConfig:
-    """Environment configuration. Every field can be overridden by name in `envs.make`."""
+    """Environment configuration. Every field can be overridden by name in `envs.make`.
+
+    The fields marked "the robot's" (robot.FOLLOWING) follow `robot`: their defaults are the
+    P3DX's, and a change of `robot` (envs.make, an override, `replace_checked`) gives each
+    of them the new robot's value (robot.ROBOTS) unless the same change sets it or it held
+    another value than the previous robot's. A P3DX config is the same as without the
+    field. NavConfig(robot=...) built directly keeps the P3DX values."""
 
     mjcf: str = "static_maze"  # the MJCF file: a stem under assets/scenes/, or a path to an .xml file
+    robot: RobotName = "p3dx"  # the robot: p3dx (Pioneer 3-DX) or turtlebot3 (TurtleBot3 Burger); its file replaces the scene's p3dx.xml
     dynamics: Literal["planar", "wheeled"] = "planar"  # planar: servoed base, no contacts; wheeled: free base on wheel contacts
     control_dt: float = 0.1  # s per control step (the paper's 10 Hz)
     substeps: int | None = None  # physics steps per control step; None: 5 (planar) or 10 (wheeled)
-    v_max: float = 1.0  # m/s; v = (a0 + 1) / 2 * v_max, never backwards
-    w_max: float = 1.0  # rad/s; w = a1 * w_max
-    accel_max: float = 2.5  # m/s^2: the servo set-point ramps toward the commanded v at this rate
-    alpha_max: float = 10.0  # rad/s^2: ... and toward the commanded w at this rate
-    lidar_beams: int = 180
-    lidar_fov_deg: float = 180.0
-    lidar_max_range: float = 10.0  # m; beams that hit nothing read this
+    v_max: float = _ROBOT["v_max"]  # m/s; v = (a0 + 1) / 2 * v_max, never backwards; the robot's (p3dx 1.0, turtlebot3 0.22)
+    w_max: float = _ROBOT["w_max"]  # rad/s; w = a1 * w_max; the robot's (p3dx 1.0, turtlebot3 2.84)
+    accel_max: float = _ROBOT["accel_max"]  # m/s^2: the servo set-point ramps toward the commanded v at this rate; the robot's (2.5 both)
+    alpha_max: float = _ROBOT["alpha_max"]  # rad/s^2: ... and toward the commanded w at this rate; the robot's (p3dx 10, turtlebot3 3.2)
+    lidar_beams: int = _ROBOT["lidar_beams"]  # beams over the fov, centred in equal slices; the robot's (p3dx 180, turtlebot3 360)
+    lidar_fov_deg: float = _ROBOT["lidar_fov_deg"]  # centred straight ahead; the robot's (p3dx 180, turtlebot3 360)
+    lidar_max_range: float = _ROBOT["lidar_max_range"]  # m; beams that hit nothing read this; the robot's (p3dx 10, turtlebot3 3.5)
+    lidar_min_range: float = _ROBOT["lidar_min_range"]  # m; returns nearer than this are lost (read max range); the robot's (p3dx 0, turtlebot3 0.12)
+    lidar_yaw_deg: float = 0.0  # the scanner turned by this about z against the body (a misaligned mount): beams rotate, sectors keep their nominal angles
+    lidar_obs_range: float | None = None  # m: normalize_obs divides the lidar sectors by this (None: lidar_max_range); a policy played on another lidar keeps its training's
     lidar_noise_std: float = 0.0  # m, Gaussian noise on each beam that hits
     # the ray caster (irm_nav/sensors.py): unrolled (a type's few static geoms cast one by one),
     # broadcast (all of a type's geoms tested together) or mjx (vmapped mjx.ray, the reference)
@@ -83,10 +96,10 @@ class NavConfig:
     obstacle_coef: float = 0.5
     obstacle_dist: float = 1.0  # r3(x) = obstacle_dist - x for x < obstacle_dist, else 0
     collision_margin: float = 0.0  # m; the footprint is grown by this before the collision test
-    start_clearance: float = 0.45  # m from the start to the nearest obstacle (> footprint circumradius 0.30)
-    goal_clearance: float = 0.45  # m from the goal to the nearest obstacle
+    start_clearance: float = _ROBOT["start_clearance"]  # m from the start to the nearest obstacle (> the footprint's reach from the axle); the robot's (p3dx 0.45, turtlebot3 0.25)
+    goal_clearance: float = _ROBOT["goal_clearance"]  # m from the goal to the nearest obstacle; the robot's (p3dx 0.45, turtlebot3 0.25)
     goal_dist_min: float = 1.0  # m, start-goal distance range
-    goal_dist_max: float = 6.0
+    goal_dist_max: float = _ROBOT["goal_dist_max"]  # m; the robot's (p3dx 6, turtlebot3 3: what its speed covers in 300 steps with room for detours)
     # (xmin, ymin, xmax, ymax) where starts / goals are drawn (uniformly, with their clearance);
     # (): the whole arena for starts, and goals around the start at goal_dist_min..max
     start_region: tuple[float, ...] = ()
@@ -104,7 +117,22 @@ class NavConfig:
             return self.substeps
         return 5 if self.dynamics == "planar" else 10
 
+    def follow(self, before: NavConfig, given: set[str]) -> NavConfig:
+        """This config after a change from `before` that set the fields `given`: if `robot`
+        changed, each field of robot.FOLLOWING that the change did not set and that held the
+        previous robot's value takes the new robot's (typed_config.replace_checked calls this)."""
+        if self.robot == before.robot or before.robot not in robot.ROBOTS or self.robot not in robot.ROBOTS:
+            return self  # an unknown robot is check()'s to report
+        old, new = robot.ROBOTS[before.robot].defaults, robot.ROBOTS[self.robot].defaults
+        moved = {name: new[name] for name in robot.FOLLOWING if name not in given and getattr(self, name) == old[name]}
+        return dataclasses.replace(self, **moved)
+
+    def lidar_scale(self) -> float:
+        """The divisor of the lidar sectors in the normalised observation (m)."""
+        return self.lidar_max_range if self.lidar_obs_range is None else self.lidar_obs_range
+
     def check(self) -> None:
+        require(self.robot in robot.ROBOTS, f"robot={self.robot!r} is not valid; choose one of: {', '.join(map(repr, robot.ROBOTS))}")
         positive = ("control_dt", "v_max", "w_max", "accel_max", "alpha_max", "lidar_fov_deg", "lidar_max_range", "goal_radius", "goal_dist_max")
         for name in positive:
             require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
@@ -112,6 +140,10 @@ class NavConfig:
             require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         require(self.substeps is None or self.substeps >= 1, f"substeps must be >= 1 or None, got {self.substeps}")
         require(self.lidar_fov_deg <= 360, f"lidar_fov_deg must be <= 360, got {self.lidar_fov_deg}")
+        require(0 <= self.lidar_min_range < self.lidar_max_range,
+                f"lidar_min_range must be in [0, lidar_max_range ({self.lidar_max_range})), got {self.lidar_min_range}")
+        require(-180 <= self.lidar_yaw_deg <= 180, f"lidar_yaw_deg must be in [-180, 180], got {self.lidar_yaw_deg}")
+        require(self.lidar_obs_range is None or self.lidar_obs_range > 0, f"lidar_obs_range must be > 0 or None (lidar_max_range), got {self.lidar_obs_range}")
         for name in ("lidar_noise_std", "collision_margin", "start_clearance", "goal_clearance", "goal_dist_min", "box_clearance"):
             require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)}")
         require(0 <= self.lidar_dropout < 1, f"lidar_dropout must be in [0, 1), got {self.lidar_dropout}")
@@ -147,19 +179,20 @@ class NavConfig:
 
 
 class NavEnv(Env):
-    """A Brax environment (functional reset / step over explicit state) for P3DX navigation."""
+    """A Brax environment (functional reset / step over explicit state) for lidar navigation."""
 
     num_layouts = 1  # wall layouts an episode can draw (procedural_maze: many)
 
     def __init__(self, config: NavConfig):
         config.check()
         self.config = config
+        self.robot = robot.get(config.robot)
         self.mj_model = load_model(config, self.edit_spec)
         self.mjx_model = mjx.put_model(self.mj_model)
         self.obstacles = geometry.find_obstacles(self.mj_model)
         self.lidar = sensors.make_lidar(
             config.lidar_beams, math.radians(config.lidar_fov_deg), config.n_bins, config.lidar_max_range, config.lidar_noise_std,
-            config.lidar_dropout,
+            config.lidar_dropout, config.lidar_min_range, math.radians(config.lidar_yaw_deg),
         )
         m = self.mj_model
         self._base = m.body("base").id
@@ -172,6 +205,7 @@ class NavEnv(Env):
         except ValueError as error:
             raise ConfigError(f"scene {config.mjcf!r}: {error}") from error
         self._lidar_site = m.site("lidar").id
+        self.lidar_xy = np.array(m.site("lidar").pos[:2])  # the lidar's mount (x, y) in the body frame (m)
         self._goal_mocap = int(m.body_mocapid[m.body("goal").id])
         self._substeps = config.resolved_substeps()
         bounds = m.numeric("arena_bounds").data
@@ -302,7 +336,7 @@ class NavEnv(Env):
         centers, rotations = geometry.obstacle_frames(self.obstacles, data.geom_xpos, data.geom_xmat)
         pos, yaw = self.base_pose(data)
         return geometry.footprint_collides(
-            pos, yaw, robot.FOOTPRINT_CENTER, robot.FOOTPRINT_HALF, self.obstacles, centers, rotations, self.config.collision_margin
+            pos, yaw, self.robot.footprint_center, self.robot.footprint_half, self.obstacles, centers, rotations, self.config.collision_margin
         )
 
     def lidar_ranges(self, data: mjx.Data, rng: jax.Array) -> jp.ndarray:
@@ -424,7 +458,7 @@ class NavEnv(Env):
                 heading = data.qpos[2] + w * (0.5 * dt + robot.SERVO_TIME_CONSTANT)
                 ctrl = jp.stack([v * jp.cos(heading), v * jp.sin(heading), w])
             else:
-                ctrl = robot.wheel_speeds(v, w)
+                ctrl = robot.wheel_speeds(v, w, self.robot)
             data = data.replace(ctrl=ctrl, userdata=data.userdata.at[slots].set(setpoint))
             return mjx.step(model, data), None
 

@@ -9,8 +9,8 @@
     [n_bins + 2:]   the previous command (v in m/s, w in rad/s): the last action as commanded,
                     before the servos ramp toward it
 
-With `normalize_obs` (training's setting) the sectors are divided by lidar_max_range, the
-distance by the arena's diagonal, the heading by pi and the command by (v_max, w_max), so
+With `normalize_obs` (training's setting) the sectors are divided by lidar_max_range (or
+lidar_obs_range where set: the scale a policy was trained with), the distance by the arena's diagonal, the heading by pi and the command by (v_max, w_max), so
 every entry lies in about [-1, 1].
 """
 
@@ -31,7 +31,7 @@ def build(config, sectors, position, yaw, goal, command, arena_diagonal: float) 
 
 def scale(config, arena_diagonal: float) -> jp.ndarray:
     """The divisor of each entry of a raw observation that normalises it."""
-    return jp.concatenate([jp.full(config.n_bins, config.lidar_max_range), jp.array([arena_diagonal, jp.pi, config.v_max, config.w_max])])
+    return jp.concatenate([jp.full(config.n_bins, config.lidar_scale()), jp.array([arena_diagonal, jp.pi, config.v_max, config.w_max])])
 
 
 def normalize(config, raw: jp.ndarray, arena_diagonal: float) -> jp.ndarray:

@@ -1,4 +1,5 @@
-"""The 2D lidar: beams fanned in front of the robot, cast once per control step, min-pooled.
+"""The 2D lidar: beams fanned over its field of view (centred straight ahead, up to all
+round), cast once per control step, min-pooled.
 
 A caster, `(data, origin, directions) -> distances`, is the one piece that knows how rays
 meet geoms; beam layout, noise and pooling are independent of it. Two casters give the
@@ -29,11 +30,12 @@ LIDAR_GEOMGROUP = tuple(int(g in OBSTACLE_GROUPS) for g in range(6))
 class LidarSpec(NamedTuple):
     """Static lidar layout (numpy), fixed when the environment is built."""
 
-    directions: np.ndarray  # (B, 3) unit beam directions in the lidar site frame
+    directions: np.ndarray  # (B, 3) unit beam directions in the lidar site frame (turned by the mount's yaw)
     sector_beams: np.ndarray  # (n_bins, W) int: the beams of sector j, padded with B (a beam reading max_range)
     max_range: float
     noise_std: float
     dropout: float  # probability that a beam reads max_range whatever it hits
+    min_range: float = 0.0  # returns nearer than this are lost (read max_range)
 
 
 def beam_angles(n_beams: int, fov: float) -> np.ndarray:
@@ -41,14 +43,19 @@ def beam_angles(n_beams: int, fov: float) -> np.ndarray:
     return -0.5 * fov + (np.arange(n_beams) + 0.5) * fov / n_beams
 
 
-def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_std: float, dropout: float = 0.0) -> LidarSpec:
+def make_lidar(n_beams: int, fov: float, n_bins: int, max_range: float, noise_std: float, dropout: float = 0.0, min_range: float = 0.0,
+               yaw: float = 0.0) -> LidarSpec:
+    """The layout of `n_beams` over `fov` (rad) pooled into `n_bins` sectors. `yaw` (rad) turns
+    the scanner against the body: each beam points `yaw` away from its nominal angle, while
+    the sectors, which the policy reads as nominal angles, stay as they are."""
     angles = beam_angles(n_beams, fov)
-    directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=-1)
+    pointed = angles + yaw if yaw else angles
+    directions = np.stack([np.cos(pointed), np.sin(pointed), np.zeros_like(angles)], axis=-1)
     sector = np.minimum(((angles + 0.5 * fov) / (fov / n_bins)).astype(int), n_bins - 1)
     lo, hi = (np.searchsorted(sector, np.arange(n_bins) + k) for k in (0, 1))  # sector is non-decreasing in the beam
     beams = lo[:, None] + np.arange(max(int((hi - lo).max()), 1))
     sector_beams = np.where(beams < hi[:, None], beams, n_beams)
-    return LidarSpec(directions.astype(np.float32), sector_beams, float(max_range), float(noise_std), float(dropout))
+    return LidarSpec(directions.astype(np.float32), sector_beams, float(max_range), float(noise_std), float(dropout), float(min_range))
 
 
 Caster = Callable[[mjx.Data, jp.ndarray, jp.ndarray], jp.ndarray]
@@ -93,11 +100,14 @@ def rays(spec: LidarSpec, data: mjx.Data, site_id: int) -> tuple[jp.ndarray, jp.
 
 
 def scan(spec: LidarSpec, cast: Caster, data: mjx.Data, site_id: int, rng: jax.Array) -> jp.ndarray:
-    """Per-beam ranges (B,) in metres from the lidar site: max_range where nothing is hit,
-    Gaussian noise of `noise_std` on hits, clipped to [0, max_range]; each beam independently
-    drops out (reads max_range, as a lost return does) with probability `dropout`."""
+    """Per-beam ranges (B,) in metres from the lidar site: max_range where nothing is hit
+    (or the hit is nearer than `min_range`), Gaussian noise of `noise_std` on hits, clipped
+    to [0, max_range]; each beam independently drops out (reads max_range, as a lost return
+    does) with probability `dropout`."""
     dist = cast(data, *rays(spec, data, site_id))
     hit = dist < spec.max_range
+    if spec.min_range > 0.0:
+        hit &= dist >= spec.min_range
     # the key is split only when both draws are made, so a config without dropout keeps its noise
     k_noise, k_drop = jax.random.split(rng) if spec.noise_std > 0.0 and spec.dropout > 0.0 else (rng, rng)
     if spec.noise_std > 0.0:

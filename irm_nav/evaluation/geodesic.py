@@ -5,8 +5,8 @@ free space of the robot's centre:
 
 - cells of `resolution` (default 0.05 m, the spacing of the env's safe start grid) tile the
   arena; a cell is free if its centre keeps `clearance` from every static obstacle
-  (`NavEnv.static_clearance`). The default clearance is half the footprint's width
-  (0.19 m), the narrowest gap the robot passes driving straight. It ignores the room a turn
+  (`NavEnv.static_clearance`). The default clearance is half the robot's footprint width
+  (P3DX 0.19 m, TurtleBot3 0.089 m), the narrowest gap the robot passes driving straight. It ignores the room a turn
   needs, so lengths are lower bounds and SPL, which grows with them, errs low.
 - each cell links to its 16 neighbours (straight, diagonal and knight moves), a move only
   if every cell its segment crosses is free; scipy's Dijkstra from each goal cell gives the
@@ -34,7 +34,6 @@ from jax import numpy as jp
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from irm_nav.envs import robot
 
 # The 8 moves of the 16-neighbourhood up to reversal, each with the cells its segment
 # crosses (relative to the cell it starts from), which must be free too.
@@ -55,7 +54,7 @@ class FreeSpaceGrid:
     def __init__(self, env, resolution: float = 0.05, clearance: float | None = None, wall_cost: float = 0.0, preferred_clearance: float = 1.0):
         self.env = env
         self.resolution = resolution
-        self.clearance = float(robot.FOOTPRINT_HALF[1]) if clearance is None else clearance
+        self.clearance = float(env.robot.footprint_half[1]) if clearance is None else clearance
         self.wall_cost, self.preferred_clearance = wall_cost, preferred_clearance
         # jitted, it compiles once per shape of points; op by op, each of its dozen ops would
         # (the segment checks come in many shapes: most of a CPU sweep's test time)

@@ -245,4 +245,6 @@ def describe_algorithms() -> str:
 
 
 def run_name(config: TrainConfig) -> str:
-    return f"{config.env_name}-{config.algo}-s{config.seed}"
+    """<env>-<algo>-s<seed>, with the robot after the algorithm where it is not the P3DX."""
+    robot = "" if config.env.robot == "p3dx" else f"-{config.env.robot}"
+    return f"{config.env_name}-{config.algo}{robot}-s{config.seed}"

@@ -6,12 +6,12 @@ in polar coordinates and the previous command. At every step:
 1. obstacle points: each sector whose range is below the maximum becomes a point at that
    range at the sector's centre angle (`points_per_sector` > 1 spreads copies across the
    sector, where its nearest return may lie; so conservative that a robot beside a wall
-   cannot drive along it), in the robot's frame (the lidar sits `LIDAR_OFFSET` ahead of
-   the axle);
+   cannot drive along it), in the robot's frame (from the lidar's mount, `env.lidar_xy`:
+   0.12 m ahead of the axle on the P3DX, 0.032 m behind it on the TurtleBot3);
 2. the dynamic window: v within v_prev +- accel_max * window_dt (and [0, v_max]), w within
    w_prev +- alpha_max * window_dt (and [-w_max, w_max]), sampled on a grid;
 3. each (v, w) is rolled forward as an exact unicycle arc for `horizon` s; it is admissible
-   if no point enters the footprint rectangle (grown by `margin`) at any of the arc's poses;
+   if no point enters the robot's footprint rectangle (grown by `margin`) at any of the arc's poses;
 4. among the admissible ones, the score heading_weight * heading + progress_weight *
    progress + clearance_weight * clearance + speed_weight * speed picks the command: pi -
    |bearing of the goal from the arc's end| over pi; the distance to the goal the arc
@@ -31,9 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from jax import numpy as jp
 
-from irm_nav.envs import robot
-
-LIDAR_OFFSET = 0.12  # m ahead of the axle midpoint (assets/p3dx.xml, site "lidar")
+from irm_nav.envs.robot import RobotSpec
 
 
 class DWAConfig(NamedTuple):
@@ -58,24 +56,26 @@ def decode(obs: jp.ndarray, env) -> tuple[jp.ndarray, jp.ndarray, jp.ndarray, jp
     n = cfg.n_bins
     sectors, distance, heading, command = obs[..., :n], obs[..., n], obs[..., n + 1], obs[..., n + 2 : n + 4]
     if cfg.normalize_obs:
-        sectors = sectors * cfg.lidar_max_range
+        sectors = sectors * cfg.lidar_scale()
         distance = distance * float(np.linalg.norm(env.arena_hi - env.arena_lo))
         heading = heading * jp.pi
         command = command * jp.array([cfg.v_max, cfg.w_max])
     return sectors, distance, heading, command
 
 
-def obstacle_points(sectors: jp.ndarray, env_config, per_sector: int) -> tuple[jp.ndarray, jp.ndarray]:
+def obstacle_points(sectors: jp.ndarray, env, per_sector: int) -> tuple[jp.ndarray, jp.ndarray]:
     """(points (n_bins * per_sector, 2) in the robot frame, valid mask): sector j's range at
-    `per_sector` angles across its span; sectors reading the maximum range hold nothing."""
-    cfg = env_config
+    `per_sector` angles across its span, from the lidar's mount; sectors reading the maximum
+    range hold nothing."""
+    cfg = env.config
+    mount_x, mount_y = (float(c) for c in env.lidar_xy)
     fov = np.radians(cfg.lidar_fov_deg)
     width = fov / cfg.n_bins
     offsets = np.linspace(0.0, 1.0, per_sector) if per_sector > 1 else np.array([0.5])  # the sector's edges included
     angles = -0.5 * fov + (np.arange(cfg.n_bins)[:, None] + offsets[None]) * width  # (n_bins, per_sector)
     r = jp.repeat(sectors[:, None], per_sector, axis=1)
-    x = LIDAR_OFFSET + r * jp.cos(angles)
-    y = r * jp.sin(angles)
+    x = mount_x + r * jp.cos(angles)
+    y = mount_y + r * jp.sin(angles)
     valid = jp.repeat((sectors < cfg.lidar_max_range - 1e-3)[:, None], per_sector, axis=1)
     return jp.stack([x, y], axis=-1).reshape(-1, 2), valid.reshape(-1)
 
@@ -103,11 +103,11 @@ def arcs(commands: jp.ndarray, config: DWAConfig) -> jp.ndarray:
     return jp.stack([x, y, yaw], axis=-1)
 
 
-def arc_clearance(poses: jp.ndarray, points: jp.ndarray, valid: jp.ndarray, margin: float) -> jp.ndarray:
-    """(C, K + 1): distance (m) from the footprint rectangle grown by `margin` to the nearest
-    point, per pose of each arc; negative where a point is inside it."""
-    cx, cy = robot.FOOTPRINT_CENTER
-    half = jp.asarray(robot.FOOTPRINT_HALF) + margin
+def arc_clearance(poses: jp.ndarray, points: jp.ndarray, valid: jp.ndarray, margin: float, robot: RobotSpec) -> jp.ndarray:
+    """(C, K + 1): distance (m) from the robot's footprint rectangle grown by `margin` to the
+    nearest point, per pose of each arc; negative where a point is inside it."""
+    cx, cy = robot.footprint_center
+    half = jp.asarray(robot.footprint_half) + margin
     c, s = jp.cos(poses[..., 2])[..., None], jp.sin(poses[..., 2])[..., None]
     rel = points - poses[..., None, :2]  # (C, K + 1, P, 2) in the world (the arc's start) frame
     local = jp.stack([c * rel[..., 0] + s * rel[..., 1] - cx, -s * rel[..., 0] + c * rel[..., 1] - cy], axis=-1)
@@ -121,10 +121,10 @@ def choose(obs: jp.ndarray, env, config: DWAConfig = DWAConfig()) -> dict:
     it is admissible, its score, and the chosen (v, w)."""
     env_config = env.config
     sectors, distance, heading, command = decode(obs, env)
-    points, valid = obstacle_points(sectors, env_config, config.points_per_sector)
+    points, valid = obstacle_points(sectors, env, config.points_per_sector)
     commands = candidates(command, env_config, config)
     poses = arcs(commands, config)
-    clearance = arc_clearance(poses, points, valid, config.margin)  # (C, K + 1)
+    clearance = arc_clearance(poses, points, valid, config.margin, env.robot)  # (C, K + 1)
     worst = jp.min(clearance[:, 1:], axis=-1)
     admissible = worst >= 0.0
     goal = distance * jp.stack([jp.cos(heading), jp.sin(heading)])

@@ -9,7 +9,7 @@ robot's cell, `lookahead` steps of steepest descent on that field (8 neighbours,
 an occupied cell, so never through a wall) give the point to steer at; the command turns
 toward it (w = turn_gain * heading error) and drives at v_max * max(cos(error), 0)^2, so the
 robot turns on the spot before it drives off the path. Near the goal it steers at the goal.
-It drives the same P3DX through the same env and action mapping as the learned policies.
+It drives the same robot through the same env and action mapping as the learned policies.
 
 What it does not see: boxes re-placed per episode (random_boxes) and moving obstacles
 (dynamic_obstacles) are not on its map, so it drives into them.
