@@ -115,7 +115,7 @@ def test_a_scene_without_the_robot_include_cannot_take_another_robot(tmp_path):
         (4.95 - 0.037 - 0.01, 0.0, 0.0, False),
         (0.0, 4.95 - 0.037 + 0.005, np.pi / 2, True),  # facing north, front into the north wall
         (0.0, 4.95 - 0.101 - 0.01, -np.pi / 2, False),  # facing south, back 1 cm clear of the north wall
-        (4.95 - 0.005 - np.hypot(0.037, 0.089) * np.cos(np.pi / 4 - np.arctan2(0.089, 0.037)), 0.0, np.pi / 4, True),  # a front corner, turned 45 deg
+        (4.95 + 0.005 - np.hypot(0.037, 0.089) * np.cos(np.pi / 4 - np.arctan2(0.089, 0.037)), 0.0, np.pi / 4, True),  # a front corner, turned 45 deg
     ],
 )
 def test_turtlebot_collision_anywhere_around_its_footprint(get_env, x, y, yaw, hit):
