@@ -28,8 +28,6 @@ import time
 import typing
 from pathlib import Path
 
-import jax
-
 from irm_nav import cli, envs, records
 from irm_nav.evaluation import protocol, robustness
 from irm_nav.training import compile_cache

@@ -15,7 +15,8 @@ from irm_nav.deploy.controller import Controller
 from irm_nav.deploy.runner import Runner
 
 ROOT = Path(__file__).resolve().parents[1]
-CONTRACT = contracts.Contract(n_bins=20, lidar_fov_deg=180.0, lidar_beams=180, lidar_max_range=10.0, lidar_noise_std=0.0, lidar_dropout=0.0,
+CONTRACT = contracts.Contract(n_bins=20, lidar_fov_deg=180.0, lidar_beams=180, lidar_max_range=10.0, lidar_min_range=0.0, lidar_obs_range=None,
+                              lidar_noise_std=0.0, lidar_dropout=0.0,
                               lidar_mount=(0.12, 0.0, 0.3), v_max=1.0, w_max=1.0, control_dt=0.1, goal_radius=0.3, arena_diagonal=14.0,
                               normalize_obs=True)
 

@@ -18,12 +18,11 @@ GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)
 POSES = 4
 
 
-@pytest.fixture(scope="module")
-def maze(get_env):
+def maze_cases(get_env, **overrides):
     """(env, contract, cases): static_maze with training's normalised observation, and POSES
     (state, command) pairs: the state one step after `reset_to` at a drawn start, yaw and
     goal, and the (v, w) of that step's action, the state's previous command."""
-    c = get_env("static_maze", normalize_obs=True)
+    c = get_env("static_maze", normalize_obs=True, **overrides)
     env = c.env
     starts = c.reset_batch(jax.random.split(jax.random.PRNGKey(21), POSES)).pipeline_state
     reset_to = jax.jit(env.reset_to)
@@ -35,6 +34,22 @@ def maze(get_env):
         state = c.step(reset_to(start, yaw, env.goal_position(data)), jp.asarray(action))
         cases.append((state, np.array(robot.action_to_command(action, env.config.v_max, env.config.w_max), np.float64)))
     return env, contracts.from_env(env), cases
+
+
+@pytest.fixture(scope="module")
+def maze(get_env):
+    return maze_cases(get_env)
+
+
+# The TurtleBot3 Burger with its own LDS-01 (360 beams, 0.12-3.5 m), and with the Pioneer's
+# 180-degree lidar as a Pioneer policy plays on it (its sectors, its 10 m normalisation).
+TURTLEBOT = {"turtlebot3": {"robot": "turtlebot3"},
+             "p3dx_policy": {"robot": "turtlebot3", "lidar_beams": 180, "lidar_fov_deg": 180.0, "lidar_obs_range": 10.0}}
+
+
+@pytest.fixture(scope="module", params=list(TURTLEBOT))
+def turtlebot_maze(get_env, request):
+    return maze_cases(get_env, **TURTLEBOT[request.param])
 
 
 def cast(env, state, angles: np.ndarray) -> np.ndarray:
@@ -93,6 +108,25 @@ def test_a_scan_at_the_training_angles_gives_the_env_observation(maze, span, mou
         np.testing.assert_allclose(raw[: contract.n_bins], expected[: contract.n_bins] * contract.lidar_max_range, atol=1e-5)
 
 
+@pytest.mark.parametrize("decreasing", [False, True], ids=["increasing", "decreasing"])
+def test_the_turtlebots_lds01_scan_gives_the_env_observation(turtlebot_maze, decreasing):
+    """The LDS-01's scan as its driver writes it (360 rays 1 degree apart, centred in 1-degree
+    slices, range_min 0.12 m, range_max 3.5 m: a farther return is out of range) gives the
+    env's observation on the TurtleBot, whichever lidar the policy was trained with."""
+    env, contract, cases = turtlebot_maze
+    assert (env.config.lidar_max_range, contract.lidar_min_range, contract.lidar_mount) == (3.5, 0.12, (-0.032, 0.0, 0.182))
+    scanner = sensors.beam_angles(360, 2 * math.pi)
+    beyond = 0
+    for state, command in cases:
+        ranges = cast(env, state, scanner)
+        beyond += int((ranges > 3.5).sum())
+        scan = laser_scan(np.degrees(scanner), ranges, decreasing, range_min=0.12, range_max=3.5)
+        pose, goal = pose_goal(env, state)
+        raw = scans.observation(contract, scan, pose, goal, command)
+        np.testing.assert_allclose(scans.normalized(contract, raw), env_observation(env, state), atol=1e-6)
+    assert beyond > 0  # static_maze's walls: some returns beyond the LDS-01's range, lost on both sides
+
+
 # ROS drivers' usual layout: a ray at angle_min = -span/2 and every 0.5 degrees on. The rays
 # hold every training angle (-89.5, ..., 89.5) and one between each two.
 HALF = [(270, 541), (360, 720)]
@@ -136,7 +170,8 @@ def test_sectors_follow_the_training_lidars_assignment():
 
 
 def small_contract(**changes) -> contracts.Contract:
-    fields = dict(n_bins=20, lidar_fov_deg=180.0, lidar_beams=180, lidar_max_range=10.0, lidar_noise_std=0.0, lidar_dropout=0.0,
+    fields = dict(n_bins=20, lidar_fov_deg=180.0, lidar_beams=180, lidar_max_range=10.0, lidar_min_range=0.0, lidar_obs_range=None,
+                  lidar_noise_std=0.0, lidar_dropout=0.0,
                   lidar_mount=(0.12, 0.0, 0.3), v_max=1.0, w_max=1.0, control_dt=0.1, goal_radius=0.3, arena_diagonal=14.0, normalize_obs=True)
     return contracts.Contract(**{**fields, **changes})
 
@@ -146,6 +181,8 @@ def test_lost_returns_read_max_range_and_too_close_reads_range_min():
     np.testing.assert_allclose(scans.readings(scan, 10.0), [10.0, 10.0, 10.0, 10.0, 0.1, 2.5, 10.0], atol=1e-6)
     long_range = scan._replace(range_max=30.0)
     assert scans.readings(long_range, 10.0)[-1] == 10.0  # a valid reading beyond training's max range is clipped to it
+    # a training lidar that lost returns nearer than 0.12 m (the LDS-01): so does the adapter, -inf's range_min included
+    np.testing.assert_allclose(scans.readings(scan._replace(ranges=np.array([0.11, 0.12, -np.inf, 2.5])), 3.5, 0.12), [3.5, 0.12, 3.5, 2.5])
     # through the sectors: sector 3's rays all lost read max range, sector 4's one near ray wins
     contract = small_contract()
     angles = sensors.beam_angles(180, math.pi)

@@ -24,6 +24,8 @@ class Contract:
     lidar_fov_deg: float  # field of view, centred on the heading
     lidar_beams: int  # beams the training lidar cast over the fov (centred in equal slices)
     lidar_max_range: float  # m: a lost return reads this; readings are clipped to [0, this]
+    lidar_min_range: float  # m: training's lidar lost returns nearer than this (they read lidar_max_range)
+    lidar_obs_range: float | None  # m: the normalised sectors' divisor where it is not lidar_max_range
     lidar_noise_std: float  # m, Gaussian noise on hits in training
     lidar_dropout: float  # probability a beam read max range in training
     lidar_mount: tuple[float, float, float]  # the training lidar's position in the base frame (m), yaw 0
@@ -41,6 +43,10 @@ class Contract:
     @property
     def fov(self) -> float:
         return math.radians(self.lidar_fov_deg)
+
+    def lidar_scale(self) -> float:
+        """The divisor of the sectors in the normalised observation (NavConfig.lidar_scale's rule)."""
+        return self.lidar_max_range if self.lidar_obs_range is None else self.lidar_obs_range
 
     def raw(self) -> "Contract":
         """The same contract with normalize_obs off: `observation.build` then returns metres and radians."""
@@ -65,6 +71,7 @@ def from_env(env) -> Contract:
     c = env.config
     return Contract(
         n_bins=c.n_bins, lidar_fov_deg=float(c.lidar_fov_deg), lidar_beams=c.lidar_beams, lidar_max_range=float(c.lidar_max_range),
+        lidar_min_range=float(c.lidar_min_range), lidar_obs_range=None if c.lidar_obs_range is None else float(c.lidar_obs_range),
         lidar_noise_std=float(c.lidar_noise_std), lidar_dropout=float(c.lidar_dropout), lidar_mount=lidar_mount(env),
         v_max=float(c.v_max), w_max=float(c.w_max), control_dt=float(c.control_dt), goal_radius=float(c.goal_radius),
         arena_diagonal=float(env.arena_diagonal), normalize_obs=bool(c.normalize_obs),

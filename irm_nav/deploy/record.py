@@ -54,7 +54,7 @@ def record_episode(env, act: Callable, start, yaw: float, goal, path: str | Path
             float(np.hypot(*(pos - previous[0]))) / c.control_dt, float(np.angle(np.exp(1j * (heading - previous[1])))) / c.control_dt)
         beams = np.asarray(ranges(data, jax.random.PRNGKey(0)), np.float32)
         beams = np.where(beams >= c.lidar_max_range, np.inf, beams)
-        messages += [bag.Message("/scan", t, bag.scan_msg(t, angle_min, increment, beams, 0.0, c.lidar_max_range, c.control_dt)),
+        messages += [bag.Message("/scan", t, bag.scan_msg(t, angle_min, increment, beams, c.lidar_min_range, c.lidar_max_range, c.control_dt)),
                      bag.Message("/odom", t, bag.odometry_msg(t, pos[0], pos[1], heading, v_odo, w_odo))]
         if float(state.done) > 0 or k == limit:
             break

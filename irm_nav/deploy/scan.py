@@ -18,6 +18,8 @@ The readings (REP 117's conventions for LaserScan):
   -inf (REP 117: an object too close to measure)           range_min: the nearest distance
       the scanner resolves, so that a touching obstacle reads near, not free
   any other value                                          the value, clipped to [0, max range]
+and then, as the training lidar loses returns nearer than its lidar_min_range (the LDS-01's
+0.12 m), a reading below the contract's lidar_min_range is lost too: it reads max range.
 A scanner whose range_max lies below the training max range never reads between the two.
 
 Where the rays sit: the training lidar's beams are centred in equal slices of its fov
@@ -113,13 +115,14 @@ def check_coverage(angles: np.ndarray, sector: np.ndarray, contract: Contract, i
                         f"({contract.lidar_fov_deg / contract.n_bins:g} deg each) without a ray; the policy needs a finer scan")
 
 
-def readings(scan: Scan, max_range: float) -> np.ndarray:
-    """Each ray's reading in metres under the conventions of the module docstring."""
+def readings(scan: Scan, max_range: float, min_range: float = 0.0) -> np.ndarray:
+    """Each ray's reading in metres under the conventions of the module docstring;
+    `min_range` is the training lidar's (returns nearer than it are lost)."""
     r = np.asarray(scan.ranges, np.float64)
     near = r == -np.inf
     lost = np.isnan(r) | (r == np.inf) | (r < scan.range_min) | (r > scan.range_max)
-    r = np.where(near, scan.range_min, np.where(lost, max_range, r))
-    return np.clip(r, 0.0, max_range)
+    r = np.clip(np.where(near, scan.range_min, np.where(lost, max_range, r)), 0.0, max_range)
+    return np.where(r < min_range, max_range, r)
 
 
 def sectors(contract: Contract, scan: Scan, mount_yaw: float = 0.0) -> np.ndarray:
@@ -129,7 +132,7 @@ def sectors(contract: Contract, scan: Scan, mount_yaw: float = 0.0) -> np.ndarra
     check_coverage(angles, sector, contract, scan.angle_increment)
     out = np.full(contract.n_bins, contract.lidar_max_range, np.float64)
     keep = sector >= 0
-    np.minimum.at(out, sector[keep], readings(scan, contract.lidar_max_range)[keep])
+    np.minimum.at(out, sector[keep], readings(scan, contract.lidar_max_range, contract.lidar_min_range)[keep])
     return out
 
 
