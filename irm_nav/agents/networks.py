@@ -1,11 +1,12 @@
-"""Flax networks: MLP torso, deterministic actor, Q critics (twin), Gaussian policy and value.
+"""Flax networks: MLP torso, deterministic actor, Q critics (twin), Gaussian policy and value,
+the recurrent (GRU) actor and critics, and the inputs of an asymmetric critic.
 
 All are plain `flax.linen` modules; params live in explicit pytrees owned by the agents.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import flax.linen as nn
 from jax import numpy as jp
@@ -103,3 +104,71 @@ class SquashedGaussianActor(nn.Module):
         mean, raw = jp.split(out, 2, axis=-1)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (jp.tanh(raw) + 1.0)
         return mean, log_std
+
+
+class Observed(NamedTuple):
+    """What an asymmetric critic reads: the robot's observation and privileged features
+    (the geodesic distance to the goal, the pose). The actor reads `obs` alone."""
+
+    obs: jp.ndarray
+    privileged: jp.ndarray
+
+
+def actor_input(x):
+    """The actor's part of an input: the observation (of an `Observed`, its `obs`)."""
+    return x.obs if isinstance(x, Observed) else x
+
+
+def critic_input(x):
+    """The critic's part of an input: the observation, with the privileged features after it."""
+    return jp.concatenate([x.obs, x.privileged], axis=-1) if isinstance(x, Observed) else x
+
+
+class RecurrentActor(nn.Module):
+    """A GRU core over (observation, previous action), as LSTM-TD3's memory branch, and a
+    head on (hidden state, observation) -> action in [-1, 1]^d.
+
+    `core(h, obs, prev_action)` -> the hidden state after this step's input; `head(h, obs)`
+    -> the action."""
+
+    hidden: Sequence[int]
+    action_size: int
+    gru_size: int
+
+    def setup(self):
+        self.gru = nn.GRUCell(self.gru_size)
+        self.mlp = MLP((*self.hidden, self.action_size))
+
+    def core(self, h, obs, prev_action):
+        return self.gru(h, jp.concatenate([obs, prev_action], axis=-1))[0]
+
+    def head(self, h, obs):
+        return jp.tanh(self.mlp(jp.concatenate([h, obs], axis=-1)))
+
+    def __call__(self, h, obs, prev_action):
+        return self.head(self.core(h, obs, prev_action), obs)
+
+
+class RecurrentCritic(nn.Module):
+    """`heads` Q networks, each with its own GRU core over (observation, previous action)
+    and a head on (hidden state, observation, action, privileged features) -> Q. Hidden
+    states are (heads, ..., gru_size); Q values (heads, ...)."""
+
+    hidden: Sequence[int]
+    heads: int
+    gru_size: int
+
+    def setup(self):
+        self.grus = [nn.GRUCell(self.gru_size, name=f"gru{i}") for i in range(self.heads)]
+        self.mlps = [MLP((*self.hidden, 1), name=f"q{i}") for i in range(self.heads)]
+
+    def core(self, h, obs, prev_action):
+        x = jp.concatenate([obs, prev_action], axis=-1)
+        return jp.stack([gru(h[i], x)[0] for i, gru in enumerate(self.grus)])
+
+    def head(self, h, obs, action, privileged=None):
+        x = [obs, action] if privileged is None else [obs, privileged, action]
+        return jp.stack([mlp(jp.concatenate([h[i], *x], axis=-1))[..., 0] for i, mlp in enumerate(self.mlps)])
+
+    def __call__(self, h, obs, prev_action, action, privileged=None):
+        return self.head(self.core(h, obs, prev_action), obs, action, privileged)

@@ -19,6 +19,14 @@ The bonus in the critic's targets (with `intrinsic.modules`; `agents/intrinsic.p
 A learner (the `Learner` protocol below) owns its networks, its exploration and its update;
 this agent owns everything the off-policy algorithms share.
 
+Memory (agents/memory.py). With `agent.history=k` the learner's input is the last k
+observations (reset at episode starts); with `agent.recurrent=gru` the learner's recurrent
+cores carry hidden states while acting, and the replay keeps each environment's steps in
+time order (replay.SequenceBuffer): an update samples batch_size / T sequences of
+`agent.sequence` steps, T of each trained after its burn-in (recurrent.py), instead of
+batch_size n-step transitions. Either way the evaluation policy carries the memory
+(protocol.MemoryPolicy).
+
 Data-parallel (built with a mesh axis name by `irm_nav.training.distributed`): each of
 `config.devices` devices steps num_envs / devices environments into its own replay shard
 of buffer_size / devices and samples batch_size / devices from it; the learners average
@@ -31,7 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Literal, Protocol
 
 import jax
 from flax import struct
@@ -41,7 +49,9 @@ from irm_nav.agents import collectives
 from irm_nav.agents.api import AgentConfig
 from irm_nav.agents.common import episode_metrics, filled, linear_schedule
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicState
-from irm_nav.agents.replay import Transition, example_transition, make_buffer, n_step
+from irm_nav.agents.memory import History, NoMemory
+from irm_nav.agents.recurrent import fold
+from irm_nav.agents.replay import SequenceBuffer, Step, Transition, example_transition, make_buffer, n_step
 from irm_nav.envs.wrappers import AutoReset
 from irm_nav.typed_config import Traced, group, require
 
@@ -60,6 +70,12 @@ class OffPolicyConfig(AgentConfig):
     tau: Traced = 0.005  # Polyak rate of the target networks
     target_every: int = 1  # critic updates per Polyak update of the target networks
     critic_layernorm: bool = False  # LayerNorm in the critic's hidden layers
+    # memory (irm_nav/agents/memory.py, recurrent.py); docs/DETOUR.md
+    history: int = 1  # the networks' input: the last this many observations, oldest first (1: the observation alone)
+    recurrent: Literal["none", "gru"] = "none"  # gru: a GRU actor and twin critics learning from replayed sequences (td3, ddpg)
+    sequence: int = 24  # recurrent: steps per replayed sequence
+    burn_in: int = 6  # recurrent: first steps of each sequence that only refresh the stored hidden states
+    gru_size: int = 64  # recurrent: hidden units of each GRU core
 
     PRESETS = {
         # under 10 minutes on a 2-core CPU: many cheap updates (one per 4 env steps); docs/TRAINING.md
@@ -77,6 +93,19 @@ class OffPolicyConfig(AgentConfig):
         for name in ("actor_lr", "critic_lr"):
             require(0 < getattr(self, name) < math.inf, f"{name} must be > 0, got {getattr(self, name)}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
+        require(self.history >= 1, f"history must be >= 1 (1: the observation alone), got {self.history}")
+        if self.recurrent != "none":
+            require(self.history == 1, f"history ({self.history}) and recurrent={self.recurrent} are two memories; choose one (history=1 or recurrent=none)")
+            require(self.gru_size >= 1, f"gru_size must be >= 1, got {self.gru_size}")
+            require(0 <= self.burn_in < self.sequence, f"burn_in ({self.burn_in}) must be >= 0 and shorter than sequence ({self.sequence})")
+            trained = self.trained_steps()
+            require(trained >= 1, f"sequence - burn_in ({self.sequence - self.burn_in}) must be >= n_step ({self.n_step}): each sequence trains sequence - burn_in - n_step + 1 steps")
+            require(self.batch_size % trained == 0,
+                    f"batch_size ({self.batch_size}) must be a multiple of the steps each sequence trains, sequence - burn_in - n_step + 1 = {trained}")
+
+    def trained_steps(self) -> int:
+        """Recurrent: the steps of each replayed sequence that a gradient update trains on."""
+        return self.sequence - self.burn_in - self.n_step + 1
 
 
 class Learner(Protocol):
@@ -118,6 +147,7 @@ class OffPolicyState:
     episode_return: jp.ndarray  # (N,)
     episode_intrinsic: jp.ndarray  # (N,)
     exploration: jp.ndarray  # (N,) each environment's exploration parameter (the learner's)
+    memory: Any = None  # what acting carries between steps (agents/memory.py): None, the observation history, the recurrent cores' states
 
 
 def add_when(buffer, state, items: Transition, valid) -> object:
@@ -147,14 +177,32 @@ class OffPolicyAgent:
         head = uses_intrinsic and ic.value == "separate"
         self.recompute = uses_intrinsic and ic.reward == "recomputed"
         self.intrinsic_head = head
-        self.learner = learner_class(config, obs_size, action_size, head, axis_name)
+        history = History(ac.history, obs_size) if ac.history > 1 else None
+        # the learner's input: with a history, the last k observations; the intrinsic modules read the newest one
+        self.single = history.newest if history else (lambda x: x)
+        self.learner = learner_class(config, obs_size * ac.history, action_size, head, axis_name)
+        self.memory = getattr(self.learner, "memory", None) or history or NoMemory()
         self.intrinsic = None
         if uses_intrinsic:
             # the previous command's slots hold, in s', the action itself (intrinsic.py)
             self.intrinsic = Intrinsic(ic, obs_size, action_size, tuple(getattr(env, "command_slots", ())), axis_name)
         sample = ac.updates_per_step * self.batch_size
-        self.buffer = make_buffer(ac.buffer_size // shards, sample, min_size=self.batch_size)
-        self._example = example_transition(obs_size, action_size, step_fields=head, continued=head and not ic.episodic)
+        # replay: n-step transitions (flashbax), or each environment's steps in time order
+        # (sequences of the recurrent learner)
+        self.sequences = None
+        if ac.recurrent != "none":
+            self.replay_length, self.sequences_per_batch = ac.sequence, self.batch_size // ac.trained_steps()
+            self.sequences = SequenceBuffer(ac.buffer_size // config.num_envs, self.num_envs)
+            self._example_step = self._step_example(obs_size, action_size)
+        else:
+            self.buffer = make_buffer(ac.buffer_size // shards, sample, min_size=self.batch_size)
+        self._example = example_transition(obs_size * ac.history, action_size, step_fields=head, continued=head and not ic.episodic)
+
+    def _step_example(self, obs_size: int, action_size: int) -> Step:
+        """A zero step of the time-ordered buffer, with what the memory records."""
+        zero, obs = jp.zeros(()), jp.zeros(obs_size)
+        carry = jax.tree.map(lambda x: x[0], self.memory.record(self.memory.init(1)))
+        return Step(obs, jp.zeros(action_size), zero, zero, obs, zero, zero, **carry)
 
     def intrinsic_weight(self, h, env_steps: jp.ndarray, intrinsic: IntrinsicState) -> jp.ndarray:
         """w(t): `intrinsic.weight`, or the weight that holds `intrinsic.share`, constant or
@@ -173,20 +221,26 @@ class OffPolicyAgent:
             intrinsic = self.intrinsic.init(k_intrinsic, self.num_envs, hyper.intrinsic)
             intrinsic = intrinsic.replace(obs_rms=intrinsic.obs_rms.update(env_state.obs, self.axis_name))
         zeros = jp.zeros(self.num_envs)
-        window = jax.tree.map(lambda x: jp.zeros((self.ac.n_step, self.num_envs, *x.shape), x.dtype), self._example)
+        if self.sequences is not None:
+            buffer, window, window_done = self.sequences.init(self._example_step), None, None
+        else:
+            buffer = self.buffer.init(self._example)
+            window = jax.tree.map(lambda x: jp.zeros((self.ac.n_step, self.num_envs, *x.shape), x.dtype), self._example)
+            window_done = jp.zeros((self.ac.n_step, self.num_envs))
         return OffPolicyState(
             env_state=env_state,
             learner=self.learner.init(k_learner, hyper),
             intrinsic=intrinsic,
-            buffer=self.buffer.init(self._example),
+            buffer=buffer,
             window=window,
-            window_done=jp.zeros((self.ac.n_step, self.num_envs)),
+            window_done=window_done,
             hyper=hyper,
             rng=k_next,
             env_steps=jp.zeros((), jp.int32),
             episode_return=zeros,
             episode_intrinsic=zeros,
             exploration=exploration,
+            memory=self.memory.init(self.num_envs),
         )
 
     def _first_exploration(self, key):
@@ -204,18 +258,20 @@ class OffPolicyAgent:
             env_state=filled(state.env_state, True),
             buffer=filled(state.buffer, True),
             window=filled(state.window, True),
-            window_done=True,
+            window_done=filled(state.window_done, True),
             episode_return=True,
             episode_intrinsic=True,
             exploration=True,
+            memory=filled(state.memory, True),
         )
         if state.intrinsic is not None:
             local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True, ext_return=True))
         return local
 
     def policy(self, state: OffPolicyState):
-        """The deterministic policy (no exploration), for evaluation: obs -> action."""
-        return self.learner.policy(state.learner)
+        """The deterministic policy (no exploration), for evaluation: obs -> action, or with a
+        memory a `MemoryPolicy` (irm_nav.evaluation.protocol) that carries it."""
+        return self.memory.policy(self.learner, state.learner)
 
     def updates(self, state: OffPolicyState) -> jp.ndarray:
         """Gradient updates (of the critic) so far."""
@@ -233,7 +289,8 @@ class OffPolicyAgent:
         rng, *keys = jax.random.split(state.rng, 5)
         k_noise, k_random, k_sample, k_update = (collectives.own_key(k, self.axis_name) for k in keys)
         obs = state.env_state.obs
-        explored, act_metrics = self.learner.act(state.learner, obs, k_noise, h, state.env_steps, state.exploration)
+        memory, actor_obs = self.memory.observe(state.learner, state.memory, obs)
+        explored, act_metrics = self.learner.act(state.learner, actor_obs, k_noise, h, state.env_steps, state.exploration)
         uniform = jax.random.uniform(k_random, (self.num_envs, 2), minval=-1.0, maxval=1.0)
         action = jp.where(state.env_steps < ac.learning_starts, uniform, explored)
 
@@ -252,21 +309,29 @@ class OffPolicyAgent:
             weight = self.intrinsic_weight(h, state.env_steps, intrinsic)
             weighted = weight * bonus
             metrics["intrinsic/weight"] = weight
-        discount = jp.full(self.num_envs, h.discount)
-        extra = {}
-        if self._example.step_intrinsic is not None:
-            extra = dict(step_intrinsic=bonus, step_terminal=terminal)
-            if self._example.continued_obs is not None:
-                extra["continued_obs"] = env_state.obs  # after an episode's end, the next one's first
-        single = Transition(obs, action, env_state.reward, bonus, next_obs, terminal, discount, next_obs, **extra)
-        push = lambda w, x: jp.concatenate([w[1:], x[None]], axis=0)
-        window = jax.tree.map(push, state.window, single)
-        window_done = push(state.window_done, done)
         env_steps = state.env_steps + cfg.num_envs  # all devices' environments
-        buffer = add_when(self.buffer, state.buffer, n_step(window, window_done, h.discount), env_steps >= ac.n_step * cfg.num_envs)
+        window, window_done = state.window, state.window_done
+        if self.sequences is not None:
+            step = Step(obs, action, env_state.reward, bonus, next_obs, terminal, done, **self.memory.record(state.memory))
+            buffer = self.sequences.add(state.buffer, step)
+            can_sample = self.sequences.can_sample(buffer, self.replay_length)
+        else:
+            discount = jp.full(self.num_envs, h.discount)
+            extra = {}
+            if self._example.step_intrinsic is not None:
+                extra = dict(step_intrinsic=bonus, step_terminal=terminal)
+                if self._example.continued_obs is not None:
+                    extra["continued_obs"] = env_state.obs  # after an episode's end, the next one's first
+            next_input = self.memory.next_input(memory, next_obs)
+            single = Transition(actor_obs, action, env_state.reward, bonus, next_input, terminal, discount, next_input, **extra)
+            push = lambda w, x: jp.concatenate([w[1:], x[None]], axis=0)
+            window = jax.tree.map(push, state.window, single)
+            window_done = push(state.window_done, done)
+            buffer = add_when(self.buffer, state.buffer, n_step(window, window_done, h.discount), env_steps >= ac.n_step * cfg.num_envs)
+            can_sample = self.buffer.can_sample(buffer)
 
         learner, intrinsic, update_metrics = jax.lax.cond(
-            (env_steps >= ac.learning_starts) & collectives.every(self.buffer.can_sample(buffer), self.axis_name),  # holds a batch
+            (env_steps >= ac.learning_starts) & collectives.every(can_sample, self.axis_name),  # holds a batch
             lambda: self._updates(state.learner, intrinsic, buffer, h, env_steps, k_sample, k_update),
             lambda: (state.learner, intrinsic, self._no_update_metrics(state.learner, intrinsic, buffer, h, env_steps)),
         )
@@ -291,22 +356,33 @@ class OffPolicyAgent:
             episode_return=episode_return,
             episode_intrinsic=episode_intrinsic,
             exploration=self.learner.next_exploration(state.exploration, done, jax.random.fold_in(k_noise, 1)),
+            memory=self.memory.after_step(memory, action, done),
         )
         return new_state, metrics
 
     def _updates(self, learner, intrinsic, buffer, h, env_steps, k_sample, k_update):
         """`updates_per_step` updates on batches sampled together and scanned over."""
         updates = self.ac.updates_per_step
-        sample = self.buffer.sample(buffer, k_sample).experience
-        batches = jax.tree.map(lambda x: x.reshape(updates, self.batch_size, *x.shape[1:]), sample)
+        if self.sequences is not None:
+            sample = self.sequences.sample(buffer, k_sample, updates * self.sequences_per_batch, self.replay_length)[0]
+            batches = jax.tree.map(lambda x: x.reshape(updates, self.sequences_per_batch, *x.shape[1:]), sample)
+        else:
+            sample = self.buffer.sample(buffer, k_sample).experience
+            batches = jax.tree.map(lambda x: x.reshape(updates, self.batch_size, *x.shape[1:]), sample)
         weight = self.intrinsic_weight(h, env_steps, intrinsic) if self.intrinsic is not None else h.intrinsic.weight
 
         def one(carry, inputs):
             learner, intrinsic = carry
             batch, key = inputs
-            learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, h, weight)
+            if self.sequences is not None:
+                batch = self.sequence_batch(batch, intrinsic, h, weight)
+                learner, metrics = self.learner.update(learner, fold(batch, h.discount, self.ac.n_step, self.ac.burn_in), key, h, weight)
+                modules = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), (batch.obs, batch.action, batch.next_obs))
+            else:
+                learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, h, weight)
+                modules = (self.single(batch.obs), batch.action, self.single(batch.step_obs))
             if self.intrinsic is not None:
-                intrinsic, more = self.intrinsic.update(intrinsic, batch.obs, batch.action, batch.step_obs, h.intrinsic)
+                intrinsic, more = self.intrinsic.update(intrinsic, *modules, h.intrinsic)
                 metrics = {**metrics, **more}
             return (learner, intrinsic), metrics
 
@@ -324,11 +400,19 @@ class OffPolicyAgent:
         if self.intrinsic is None:
             return batch
         if self.recompute:
-            now = self.intrinsic.bonus(intrinsic, batch.obs, batch.action, batch.step_obs)
+            now = self.intrinsic.bonus(intrinsic, self.single(batch.obs), batch.action, self.single(batch.step_obs))
             batch = batch._replace(intrinsic=now, step_intrinsic=None if batch.step_intrinsic is None else now)
         if self.intrinsic_head:
             return batch
         return batch._replace(reward=batch.reward + weight * batch.intrinsic)
+
+    def sequence_batch(self, steps: Step, intrinsic, h, weight) -> Step:
+        """Sampled sequences with the bonus folded into each step's reward with its weight
+        (recomputed from the current modules where asked)."""
+        if self.intrinsic is None:
+            return steps
+        bonus = self.intrinsic.bonus(intrinsic, steps.obs, steps.action, steps.next_obs) if self.recompute else steps.intrinsic
+        return steps._replace(reward=steps.reward + weight * bonus)
 
     def _no_update_metrics(self, learner, intrinsic, buffer, h, env_steps):  # the metrics' shapes, zeros
         shapes = jax.eval_shape(lambda: self._updates(learner, intrinsic, buffer, h, env_steps, jax.random.PRNGKey(0), jax.random.PRNGKey(0))[2])

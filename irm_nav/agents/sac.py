@@ -56,6 +56,7 @@ class SACConfig(OffPolicyConfig):
             require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         require(self.init_alpha > 0, f"init_alpha must be > 0, got {self.init_alpha}")
         require(self.alpha_lr > 0, f"alpha_lr must be > 0, got {self.alpha_lr}")
+        require(self.recurrent == "none", f"recurrent={self.recurrent} is TD3's and DDPG's (irm_nav/agents/recurrent.py); sac takes recurrent=none")
 
 
 @struct.dataclass

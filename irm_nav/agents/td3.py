@@ -26,6 +26,11 @@ from the next episode's first observation after an end), and the actor ascends
 Q_ext + w * Q_int. The external output learns the external reward alone, with the usual
 n-step targets.
 
+With `agent.recurrent=gru` the actor and critics are recurrent (recurrent.py): the update
+below is the same, on inputs that are views of replayed sequences. The actor reads the
+observation alone and the critic, given an `Observed` input, also privileged features
+(`agent.privileged_critic`, networks.py).
+
 `update` is a pure (state, batch) -> (state, metrics) function. Built with a mesh axis name
 (data-parallel training), it averages its gradients over the devices, so every device
 applies the gradient of the whole batch and the parameters stay equal everywhere.
@@ -43,8 +48,9 @@ from jax import numpy as jp
 from irm_nav.agents import collectives, losses
 from irm_nav.agents.api import Algorithm
 from irm_nav.agents.common import adam, linear_schedule
-from irm_nav.agents.networks import Actor, Critic
+from irm_nav.agents.networks import Actor, Critic, actor_input, critic_input
 from irm_nav.agents.off_policy import OffPolicyAgent, OffPolicyConfig
+from irm_nav.agents.recurrent import RecurrentMemory, RecurrentNetworks
 from irm_nav.agents.replay import Transition
 from irm_nav.typed_config import Traced, group, require, require_range
 
@@ -96,22 +102,35 @@ class LearnerState:
 class TD3Learner:
     """The learner of TD3 and DDPG (the off-policy agent's `Learner`)."""
 
-    def __init__(self, config, obs_size: int, action_size: int, intrinsic_head: bool = False, axis_name: str | None = None):
+    def __init__(self, config, obs_size: int, action_size: int, intrinsic_head: bool = False, axis_name: str | None = None,
+                 privileged_size: int = 0):
         self.c, self.axis_name = config.agent, axis_name
         self.intrinsic_head = intrinsic_head
         self.draws_exploration = bool(self.c.expl_noise_per_env)
+        self.support = jp.linspace(self.c.critic_v_min, self.c.critic_v_max, self.c.critic_atoms) if self.c.critic_atoms else None
+        self.obs_size, self.action_size, self.privileged_size = obs_size, action_size, privileged_size
+        self.memory = None  # a recurrent learner's carry while acting (off_policy.py reads it)
+        if self.c.recurrent == "gru":
+            self.nets = RecurrentNetworks(config, obs_size, action_size, privileged_size)
+            self.actor_apply, self.critic_apply = self.nets.actor_apply, self.nets.critic_apply
+            self.memory = RecurrentMemory(self.nets)
+            return
         self.actor = Actor(tuple(config.hidden), action_size)
         outputs = self.c.critic_atoms if self.c.critic_atoms else 2 if intrinsic_head else 1
         self.critic = Critic(tuple(config.hidden), self.c.heads, outputs=outputs, layer_norm=self.c.critic_layernorm)
-        self.support = jp.linspace(self.c.critic_v_min, self.c.critic_v_max, self.c.critic_atoms) if self.c.critic_atoms else None
-        self.obs_size, self.action_size = obs_size, action_size
+        # the actor reads the observation alone; the critic also the privileged features of an `Observed` input
+        self.actor_apply = lambda params, x: self.actor.apply(params, actor_input(x))
+        self.critic_apply = lambda params, x, action: self.critic.apply(params, critic_input(x), action)
 
     def init(self, key: jax.Array, hyper) -> LearnerState:
         hyper = hyper.agent
         k_actor, k_critic = jax.random.split(key)
-        obs, action = jp.zeros((1, self.obs_size)), jp.zeros((1, self.action_size))
-        actor = self.actor.init(k_actor, obs)
-        critic = self.critic.init(k_critic, obs, action)
+        if self.memory is not None:
+            actor, critic = self.nets.init(k_actor, k_critic)
+        else:
+            obs, action = jp.zeros((1, self.obs_size)), jp.zeros((1, self.action_size))
+            actor = self.actor.init(k_actor, obs)
+            critic = self.critic.init(k_critic, jp.zeros((1, self.obs_size + self.privileged_size)), action)
         return LearnerState(
             actor=actor,
             critic=critic,
@@ -123,7 +142,9 @@ class TD3Learner:
         )
 
     def policy(self, state: LearnerState):
-        """obs -> the deterministic action."""
+        """obs -> the deterministic action; with recurrent networks, a `MemoryPolicy` carrying the actor's hidden state."""
+        if self.memory is not None:
+            return self.memory.policy(self, state)
         params = state.actor
         return lambda obs: self.actor.apply(params, obs)
 
@@ -151,7 +172,8 @@ class TD3Learner:
             sigma = exploration[:, None]
         else:
             sigma = linear_schedule(h.expl_noise_start, h.expl_noise_end, env_steps, self.c.expl_noise_decay_steps)
-        noisy = jp.clip(self.actor.apply(state.actor, obs) + sigma * jax.random.normal(key, (obs.shape[0], self.action_size)), -1.0, 1.0)
+        action = self.actor_apply(state.actor, obs)
+        noisy = jp.clip(action + sigma * jax.random.normal(key, action.shape), -1.0, 1.0)
         return noisy, {"explore/sigma": jp.mean(sigma)}
 
     def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper, intrinsic_weight=None):
@@ -165,14 +187,14 @@ class TD3Learner:
         smoothing = hyper.policy_noise if self.c.target_smoothing else jp.zeros_like(hyper.policy_noise)
         k_ext, k_int = jax.random.split(key) if self.intrinsic_head else (key, None)
         target = lambda next_obs, reward, terminal, discount, k, output=None: losses.td3_target(
-            self.actor.apply, self.critic.apply, state.target_actor, state.target_critic,
+            self.actor_apply, self.critic_apply, state.target_actor, state.target_critic,
             next_obs, reward, terminal, discount, smoothing, hyper.noise_clip, k, output,
         )  # fmt: skip
         weight = None
         critic_loss_fn = losses.critic_loss
         if self.support is not None:
             y = losses.c51_target(
-                self.actor.apply, self.critic.apply, state.target_actor, state.target_critic, batch.next_obs,
+                self.actor_apply, self.critic_apply, state.target_actor, state.target_critic, batch.next_obs,
                 batch.reward, batch.terminal, batch.discount, smoothing, hyper.noise_clip, k_ext, self.support,
             )  # fmt: skip
             critic_loss_fn = losses.c51_critic_loss
@@ -187,7 +209,7 @@ class TD3Learner:
         else:
             y = target(batch.next_obs, batch.reward, batch.terminal, batch.discount, k_ext)
         (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
-            state.critic, self.critic.apply, batch.obs, batch.action, y
+            state.critic, self.critic_apply, batch.obs, batch.action, y
         )
         grads = collectives.mean(grads, self.axis_name)
         updates, critic_opt = adam(hyper.critic_lr).update(grads, state.critic_opt)
@@ -195,7 +217,7 @@ class TD3Learner:
         critic_updates = state.critic_updates + 1
 
         def actor_step(_):
-            actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor.apply, critic, self.critic.apply, batch.obs, weight, self.support)
+            actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor_apply, critic, self.critic_apply, batch.obs, weight, self.support)
             grads = collectives.mean(grads, self.axis_name)
             updates, actor_opt = adam(hyper.actor_lr).update(grads, state.actor_opt)
             return optax.apply_updates(state.actor, updates), actor_opt, actor_loss

@@ -7,7 +7,9 @@ the goal disc (less `goal_radius`). With pairs="detour" it holds detour pairs on
 
 `run_episodes` plays the test set's episodes at once (vmapped), each until its first end
 (goal, collision or the step limit), and returns per-episode arrays. A policy is either
-obs -> action (the agents' deterministic policies) or, wrapped as a `StatePolicy`,
+obs -> action (the agents' deterministic policies), a `MemoryPolicy` (a policy with a
+carried state: an observation history or a recurrent core's hidden state, started by
+`init_carry(episodes)` and passed from step to step), or, wrapped as a `StatePolicy`,
 (states, context, key) -> action: it sees the env state (the planner reads the robot's
 pose), a per-episode context (the planner's path) and a key (the random policy).
 
@@ -58,6 +60,16 @@ class StatePolicy(NamedTuple):
     act: Callable
 
 
+class MemoryPolicy(NamedTuple):
+    """A policy whose action depends on what it saw before: `init_carry(n)` is the carried
+    state of n episodes at their start, `apply(obs, carry)` -> (actions, the carry after
+    these observations). Every episode of `run_episodes` starts from `init_carry`; a caller
+    that restarts an episode restarts its carry."""
+
+    init_carry: Callable
+    apply: Callable
+
+
 class TestSet(NamedTuple):
     keys: jax.Array  # (N, 2) reset keys of the test episodes
     start: np.ndarray  # (N, 2)
@@ -71,8 +83,11 @@ class TestSet(NamedTuple):
     yaw: np.ndarray | None = None  # (N,) the start's heading (rad); with start, goal and layout, the pair as another simulator needs it
 
 
-def _act(policy, state, context, key):
-    return policy.act(state, context, key) if isinstance(policy, StatePolicy) else policy(state.obs)
+def _act(policy, state, context, key, carry):
+    """(actions, the policy's carry after them): only a `MemoryPolicy` carries anything."""
+    if isinstance(policy, MemoryPolicy):
+        return policy.apply(state.obs, carry)
+    return (policy.act(state, context, key) if isinstance(policy, StatePolicy) else policy(state.obs)), carry
 
 
 def run_episodes(env, policy, keys: jax.Array, trace: int = 0, context=None, policy_key: jax.Array | None = None) -> dict:
@@ -97,16 +112,18 @@ def run_episodes(env, policy, keys: jax.Array, trace: int = 0, context=None, pol
         return jax.vmap(lambda d: env.base_pose(d)[0])(data), data.qpos
 
     def body(carry, t):
-        state, active, outcome, steps, path = carry
-        state = step(state, _act(policy, state, context, jax.random.fold_in(policy_key, t)))
+        state, active, outcome, steps, path, memory = carry
+        action, memory = _act(policy, state, context, jax.random.fold_in(policy_key, t), memory)
+        state = step(state, action)
         ended = active & (state.done > 0)
         outcome = jp.where(ended, state.info["outcome"], outcome)
         steps = jp.where(ended, state.info["step_count"], steps)
         path = jp.where(ended, state.info["path_length"], path)
-        return (state, active & ~ended, outcome, steps, path), traced(state) if trace else None
+        return (state, active & ~ended, outcome, steps, path, memory), traced(state) if trace else None
 
-    init = (states, jp.ones(num_episodes, bool), zeros, zeros, jp.zeros(num_episodes))
-    (_, _, outcome, steps, path), trail = jax.lax.scan(body, init, jp.arange(env.config.max_steps))
+    memory = policy.init_carry(num_episodes) if isinstance(policy, MemoryPolicy) else None
+    init = (states, jp.ones(num_episodes, bool), zeros, zeros, jp.zeros(num_episodes), memory)
+    (_, _, outcome, steps, path, _), trail = jax.lax.scan(body, init, jp.arange(env.config.max_steps))
     out = {
         "outcome": outcome,
         "steps": steps,

@@ -110,6 +110,15 @@ class TrainConfig:
             )
             require(not (getattr(self.agent, "critic_atoms", 0) and self.intrinsic.value == "separate"),
                     "agent.critic_atoms > 0 (a distributional critic) and intrinsic.value=separate do not combine; choose one")
+        if getattr(self.agent, "recurrent", "none") != "none":
+            a = self.agent
+            rows = a.buffer_size // self.num_envs
+            require(a.sequence <= rows, f"agent.sequence ({a.sequence}) must not exceed the steps the buffer keeps per environment, agent.buffer_size // num_envs = {rows}")
+            require((a.batch_size // self.devices) % a.trained_steps() == 0,
+                    f"agent.batch_size / devices ({a.batch_size // self.devices}) must be a multiple of the steps each sequence trains ({a.trained_steps()})")
+            require(not (self.intrinsic.modules and self.intrinsic.value == "separate"),
+                    "agent.recurrent and intrinsic.value=separate do not combine (the intrinsic head learns from n-step transitions); use intrinsic.value=shared")
+            require(getattr(self.agent, "critic_atoms", 0) == 0, "agent.recurrent and agent.critic_atoms > 0 (a distributional critic) do not combine; choose one")
         minibatches = getattr(self.agent, "minibatches", None)
         require(
             minibatches is None or (self.num_envs // self.devices) % minibatches == 0,
