@@ -1,4 +1,4 @@
-"""Memory (docs/DETOUR.md, lever 1): the observation history and the recurrent TD3 against
+"""Memory (agent.history, agent.recurrent; docs/TRAINING.md): the observation history and the recurrent TD3 against
 the cue corridor (tests/cue_corridor.py), whose junction a memoryless policy provably
 gets right half the time; the carries' resets at episode ends; the time-ordered buffer's
 windows; the n-step folding of sequences; the bad settings."""
@@ -19,6 +19,7 @@ from irm_nav.evaluation.protocol import MemoryPolicy, run_episodes
 from irm_nav.training.config import make_config
 from irm_nav.typed_config import ConfigError
 from tests.cue_corridor import LENGTH, CueCorridor
+from tests.point_env import PointGoal
 
 ITERATIONS = 300  # of 16 environments: 4,800 env steps
 PROBE = dict(n_step=1, batch_size=48, updates_per_step=2, learning_starts=320, expl_noise_start=0.5, expl_noise_end=0.1,
@@ -44,7 +45,7 @@ def trained():
     for arm, fields in ARMS.items():
         config = probe_config(**fields)
         agent = make_agent(config, env)
-        state = agent.init(jax.random.PRNGKey(0), config.hyper())
+        state = jax.jit(agent.init)(jax.random.PRNGKey(0), config.hyper())
         state, _ = jax.jit(lambda s: jax.lax.scan(lambda s, _: agent.iteration(s), s, None, length=ITERATIONS))(state)
         episodes = jax.jit(lambda s: run_episodes(env, agent.policy(s), keys))(state)
         out[arm] = agent, state, np.asarray(episodes["outcome"])
@@ -60,6 +61,7 @@ def test_the_junction_looks_the_same_whatever_the_cue():
     assert obs[:, 2].tolist() == [1.0] * 4 and (obs == obs[0]).all()  # at the junction, one observation for both cues
 
 
+@pytest.mark.slow  # three training runs (the module's fixture)
 def test_a_memoryless_policy_is_right_half_the_time_and_a_recurrent_one_every_time(trained):
     # the junction's observation is the same for both cues (the test above), so a policy of
     # the observation turns one way for both: right on exactly the 100 episodes of one cue
@@ -72,6 +74,7 @@ def test_a_memoryless_policy_is_right_half_the_time_and_a_recurrent_one_every_ti
     assert len(set(steps.values())) == 1 and len(set(updates.values())) == 1 and updates["gru"] > 0
 
 
+@pytest.mark.slow  # three training runs (the module's fixture)
 def test_the_agents_stored_sequences_reset_at_every_episode_start(trained):
     agent, state, _ = trained["gru"]
     windows, _, _ = agent.sequences.sample(state.buffer, jax.random.PRNGKey(1), 2000, agent.replay_length)
@@ -192,3 +195,84 @@ def test_bad_memory_settings_stop_with_one_line_errors(fields, message):
     with pytest.raises(ConfigError) as error:
         make_config("test", **{"algo": "td3", **fields})
     assert message in str(error.value) and "\n" not in str(error.value)
+
+
+# -- the history with every off-policy learner and the intrinsic modules, on the point env --
+
+K = 3
+HISTORY_ARMS = {
+    "td3": dict(algo="td3"),
+    "sac": dict(algo="sac"),
+    "irm_td3": dict(algo="irm_td3"),
+    "irm_td3 separate": dict(algo="irm_td3", intrinsic={"value": "separate", "episodic": False}),
+}
+
+
+def point_run(algo, iterations=60, intrinsic=None, **agent):
+    """(agent, state, metrics, the initial state): `iterations` iterations of 8 point environments (20-step episodes)."""
+    fields = {**dict(n_step=1, batch_size=32, buffer_size=2000, learning_starts=80), **agent}
+    config = make_config("test", algo=algo, num_envs=8, hidden=(16, 16), agent=fields, **({"intrinsic": intrinsic} if intrinsic else {}))
+    agent = make_agent(config, PointGoal())
+
+    def run(key):
+        initial = agent.init(key, config.hyper())
+        return *jax.lax.scan(lambda s, _: agent.iteration(s), initial, None, length=iterations), initial
+
+    state, metrics, initial = jax.jit(run)(jax.random.PRNGKey(0))
+    return agent, state, metrics, initial
+
+
+def slots(x):
+    """Stacked point observations (B, K * 5) -> (B, K, 5): position, goal, time per slot, oldest first."""
+    return np.asarray(x).reshape(len(x), K, PointGoal.observation_size)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", list(HISTORY_ARMS))
+def test_the_history_feeds_every_learner_the_last_k_observations_of_the_episode(arm):
+    agent, state, metrics, _ = point_run(**HISTORY_ARMS[arm], history=K)
+    assert int(agent.updates(state)) > 0
+    assert all(np.isfinite(np.asarray(v)).all() for v in metrics.values())
+    batch = agent.buffer.sample(state.buffer, jax.random.PRNGKey(1)).experience
+    obs, next_obs = slots(batch.obs), slots(batch.next_obs)
+    time = obs[..., 4]
+    # the point env's observation holds its episode's goal and step: every slot is of the
+    # same episode, and the slots are its last K steps (the first repeated at its start)
+    np.testing.assert_array_equal(obs[..., 2:4], np.broadcast_to(obs[:, -1:, 2:4], obs[..., 2:4].shape))
+    np.testing.assert_array_equal(time, np.maximum(time[:, -1:] - np.arange(K - 1, -1, -1), 0))
+    assert (time[:, -1] == 0).any() and (time[:, 0] > 0).any()
+    # one-step transitions: the next input is the input shifted by the observation reached
+    np.testing.assert_array_equal(next_obs[:, :-1], obs[:, 1:])
+    np.testing.assert_array_equal(next_obs[:, -1, 4], time[:, -1] + 1)
+    if batch.continued_obs is not None:  # past an episode's end: the next episode's first input
+        continued = slots(batch.continued_obs)
+        same = (continued == next_obs).all(axis=(1, 2))
+        fresh = (continued == continued[:, :1]).all(axis=(1, 2)) & (continued[:, 0, 4] == 0)
+        assert (same | fresh).all() and same.any() and (fresh & ~same).any()
+    if state.intrinsic is not None:  # the modules read the newest observation alone
+        assert state.intrinsic.obs_rms.mean.shape == (PointGoal.observation_size,)
+        assert float(metrics["intrinsic/weight"][-1]) > 0
+    # the evaluation policy stacks as acting does, and acts as the learner's policy on the stack
+    policy, act = agent.policy(state), agent.learner.policy(state.learner)
+    assert isinstance(policy, MemoryPolicy)
+    seen = jax.random.uniform(jax.random.PRNGKey(2), (4, 2, PointGoal.observation_size))
+    carry, oracle = policy.init_carry(2), [[0, 0, 0], [0, 0, 1], [0, 1, 2], [1, 2, 3]]
+    for t, order in enumerate(oracle):
+        action, carry = policy.apply(seen[t], carry)
+        stacked = jp.concatenate([seen[i] for i in order], axis=-1)
+        np.testing.assert_allclose(np.asarray(action), np.asarray(act(stacked)), rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_the_recurrent_td3_learns_with_the_intrinsic_modules():
+    # recomputed: the bonus of every replayed step from the current modules (a sequence's shape)
+    agent, state, metrics, initial = point_run("irm_td3", intrinsic={"reward": "recomputed"}, recurrent="gru", sequence=8, burn_in=2,
+                                               gru_size=8, batch_size=36)  # 6 sequences of 6 trained steps
+    assert int(agent.updates(state)) > 0
+    assert all(np.isfinite(np.asarray(v)).all() for v in metrics.values())
+    assert state.intrinsic.obs_rms.mean.shape == (PointGoal.observation_size,)
+    for name in ("icm_params", "rem_params"):  # the modules train on the replayed sequences' steps
+        moved = jax.tree.map(lambda a, b: float(jp.abs(a - b).max()), getattr(initial.intrinsic, name), getattr(state.intrinsic, name))
+        assert max(jax.tree.leaves(moved)) > 0, name
+    stored = np.asarray(state.buffer.data.intrinsic)
+    assert np.abs(stored).max() > 0  # the bonus is stored with the steps

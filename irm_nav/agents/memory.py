@@ -1,12 +1,13 @@
 """What an off-policy agent remembers between steps while it acts: nothing (`NoMemory`), the
 last k observations (`History`, `agent.history=k`), or a recurrent core's hidden state
 (`irm_nav.agents.recurrent.RecurrentMemory`, `agent.recurrent=gru`). Each is a carry per
-environment with the same five functions, so that the agent's acting, its stored
+environment with the same six functions, so that the agent's acting, its stored
 transitions and its evaluation policy are written once:
 
     init(n)                                  the carry of n environments at their episodes' start
     observe(learner_state, carry, obs)       -> (carry, the actor's input at this step)
     next_input(carry, next_obs)              the learner's input at the observation a step reached
+    record(carry)                            what a stored step keeps of the carry it started from
     after_step(carry, action, done)          the carry for the next step (reset where `done`)
     policy(learner, learner_state)           the deterministic policy: obs -> action, or a MemoryPolicy
 

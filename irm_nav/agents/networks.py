@@ -1,12 +1,12 @@
 """Flax networks: MLP torso, deterministic actor, Q critics (twin), Gaussian policy and value,
-the recurrent (GRU) actor and critics, and the inputs of an asymmetric critic.
+and the recurrent (GRU) actor and critics.
 
 All are plain `flax.linen` modules; params live in explicit pytrees owned by the agents.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from typing import Sequence
 
 import flax.linen as nn
 from jax import numpy as jp
@@ -106,24 +106,6 @@ class SquashedGaussianActor(nn.Module):
         return mean, log_std
 
 
-class Observed(NamedTuple):
-    """What an asymmetric critic reads: the robot's observation and privileged features
-    (the geodesic distance to the goal, the pose). The actor reads `obs` alone."""
-
-    obs: jp.ndarray
-    privileged: jp.ndarray
-
-
-def actor_input(x):
-    """The actor's part of an input: the observation (of an `Observed`, its `obs`)."""
-    return x.obs if isinstance(x, Observed) else x
-
-
-def critic_input(x):
-    """The critic's part of an input: the observation, with the privileged features after it."""
-    return jp.concatenate([x.obs, x.privileged], axis=-1) if isinstance(x, Observed) else x
-
-
 class RecurrentActor(nn.Module):
     """A GRU core over (observation, previous action), as LSTM-TD3's memory branch, and a
     head on (hidden state, observation) -> action in [-1, 1]^d.
@@ -151,7 +133,7 @@ class RecurrentActor(nn.Module):
 
 class RecurrentCritic(nn.Module):
     """`heads` Q networks, each with its own GRU core over (observation, previous action)
-    and a head on (hidden state, observation, action, privileged features) -> Q. Hidden
+    and a head on (hidden state, observation, action) -> Q. Hidden
     states are (heads, ..., gru_size); Q values (heads, ...)."""
 
     hidden: Sequence[int]
@@ -166,9 +148,8 @@ class RecurrentCritic(nn.Module):
         x = jp.concatenate([obs, prev_action], axis=-1)
         return jp.stack([gru(h[i], x)[0] for i, gru in enumerate(self.grus)])
 
-    def head(self, h, obs, action, privileged=None):
-        x = [obs, action] if privileged is None else [obs, privileged, action]
-        return jp.stack([mlp(jp.concatenate([h[i], *x], axis=-1))[..., 0] for i, mlp in enumerate(self.mlps)])
+    def head(self, h, obs, action):
+        return jp.stack([mlp(jp.concatenate([h[i], obs, action], axis=-1))[..., 0] for i, mlp in enumerate(self.mlps)])
 
-    def __call__(self, h, obs, prev_action, action, privileged=None):
-        return self.head(self.core(h, obs, prev_action), obs, action, privileged)
+    def __call__(self, h, obs, prev_action, action):
+        return self.head(self.core(h, obs, prev_action), obs, action)

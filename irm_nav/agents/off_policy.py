@@ -70,7 +70,7 @@ class OffPolicyConfig(AgentConfig):
     tau: Traced = 0.005  # Polyak rate of the target networks
     target_every: int = 1  # critic updates per Polyak update of the target networks
     critic_layernorm: bool = False  # LayerNorm in the critic's hidden layers
-    # memory (irm_nav/agents/memory.py, recurrent.py); docs/DETOUR.md
+    # memory (irm_nav/agents/memory.py, recurrent.py); docs/TRAINING.md
     history: int = 1  # the networks' input: the last this many observations, oldest first (1: the observation alone)
     recurrent: Literal["none", "gru"] = "none"  # gru: a GRU actor and twin critics learning from replayed sequences (td3, ddpg)
     sequence: int = 24  # recurrent: steps per replayed sequence
@@ -321,7 +321,8 @@ class OffPolicyAgent:
             if self._example.step_intrinsic is not None:
                 extra = dict(step_intrinsic=bonus, step_terminal=terminal)
                 if self._example.continued_obs is not None:
-                    extra["continued_obs"] = env_state.obs  # after an episode's end, the next one's first
+                    # after an episode's end, the next one's first input (with a history, its first observation in every slot)
+                    extra["continued_obs"] = self.memory.observe(state.learner, self.memory.after_step(memory, action, done), env_state.obs)[1]
             next_input = self.memory.next_input(memory, next_obs)
             single = Transition(actor_obs, action, env_state.reward, bonus, next_input, terminal, discount, next_input, **extra)
             push = lambda w, x: jp.concatenate([w[1:], x[None]], axis=0)

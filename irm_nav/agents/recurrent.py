@@ -3,8 +3,7 @@
 
 Networks (irm_nav/agents/networks.py). The actor and each critic have their own GRU core
 over the history of (observation, previous action); the actor's head reads (hidden state,
-observation), each critic's head (hidden state, observation, action[, privileged
-features]). A core's hidden state is 0 at an episode's first step, as is the previous action.
+observation), each critic's head (hidden state, observation, action). A core's hidden state is 0 at an episode's first step, as is the previous action.
 
 Acting. Every step the cores take the step's (observation, previous action): the actor's
 hidden state gives the action, the critics' run alongside so that both states can be
@@ -117,18 +116,17 @@ class RecurrentNetworks:
     x)` for a `Recalled` (acting) or a `SequenceView` (learning), `critic_apply(params, view,
     action)`; actions come out flat (S * T, action_size), Q values (heads, S * T)."""
 
-    def __init__(self, config, obs_size: int, action_size: int, privileged_size: int = 0):
+    def __init__(self, config, obs_size: int, action_size: int):
         c = config.agent
         self.gru_size, self.heads = c.gru_size, c.heads
-        self.obs_size, self.action_size, self.privileged_size = obs_size, action_size, privileged_size
+        self.obs_size, self.action_size = obs_size, action_size
         self.actor = RecurrentActor(tuple(config.hidden), action_size, c.gru_size)
         self.critic = RecurrentCritic(tuple(config.hidden), c.heads, c.gru_size)
 
     def init(self, k_actor: jax.Array, k_critic: jax.Array) -> tuple[dict, dict]:
         obs, action = jp.zeros((1, self.obs_size)), jp.zeros((1, self.action_size))
-        privileged = jp.zeros((1, self.privileged_size)) if self.privileged_size else None
         actor = self.actor.init(k_actor, jp.zeros((1, self.gru_size)), obs, action)
-        critic = self.critic.init(k_critic, jp.zeros((self.heads, 1, self.gru_size)), obs, action, action, privileged)
+        critic = self.critic.init(k_critic, jp.zeros((self.heads, 1, self.gru_size)), obs, action, action)
         return actor, critic
 
     # -- the cores --------------------------------------------------------------------
@@ -160,29 +158,29 @@ class RecurrentNetworks:
         return jp.moveaxis(hs, 0, -2)  # (..., S, L, g)
 
     def _read(self, core, params, h0, view: SequenceView):
-        """(hidden states, observations, privileged features) at the view's steps, (..., S, T, ...)."""
+        """(hidden states, observations) at the view's steps, (..., S, T, ...)."""
         steps = view.steps
         hs = self.unroll(core, params, h0, steps, view.burn_in)
         rows = jp.arange(view.index.shape[0])[:, None]
         at = lambda x: x[rows, view.index]
         h = hs[..., rows, view.index, :]
         if not view.after:
-            return h, at(steps.obs), None if steps.privileged is None else at(steps.privileged)
+            return h, at(steps.obs)
         # one step further, on the observation the step reached and the action taken there
         h = core(params, h, at(steps.next_obs), at(steps.action))
-        return h, at(steps.next_obs), None if steps.next_privileged is None else at(steps.next_privileged)
+        return h, at(steps.next_obs)
 
     def actor_apply(self, params, x):
         if isinstance(x, Recalled):
             return self.actor.apply(params, x.hidden, x.obs, method=RecurrentActor.head)
-        h, obs, _ = self._read(self.actor_core, params, x.steps.actor_hidden[:, 0], x)
+        h, obs = self._read(self.actor_core, params, x.steps.actor_hidden[:, 0], x)
         out = self.actor.apply(params, h, obs, method=RecurrentActor.head)
         return out.reshape(-1, self.action_size)
 
     def critic_apply(self, params, view: SequenceView, action):
         h0 = jp.swapaxes(view.steps.critic_hidden[:, 0], 0, 1)  # (heads, S, g)
-        h, obs, privileged = self._read(self.critic_core, params, h0, view)
-        q = self.critic.apply(params, h, obs, action.reshape(*obs.shape[:-1], self.action_size), privileged, method=RecurrentCritic.head)
+        h, obs = self._read(self.critic_core, params, h0, view)
+        q = self.critic.apply(params, h, obs, action.reshape(*obs.shape[:-1], self.action_size), method=RecurrentCritic.head)
         return q.reshape(self.heads, -1)
 
 

@@ -1,6 +1,6 @@
 """On-device replay: flashbax's item buffer over flat (n-step) transitions, and a
 time-ordered buffer of single steps per environment, from which windows of consecutive
-steps are sampled (the recurrent learner's sequences, hindsight relabelling's episodes)."""
+steps are sampled (the recurrent learner's sequences)."""
 
 from __future__ import annotations
 
@@ -30,11 +30,6 @@ class Transition(NamedTuple):
     step_intrinsic: jp.ndarray | None = None
     step_terminal: jp.ndarray | None = None
     continued_obs: jp.ndarray | None = None  # for non-episodic bonuses only
-    # Only for an asymmetric critic (agent.privileged_critic): its features at obs and at next_obs
-    privileged: jp.ndarray | None = None
-    next_privileged: jp.ndarray | None = None
-    # Only while a teacher labels the states (agent.teacher): its action at obs
-    teacher_action: jp.ndarray | None = None
 
 
 def make_buffer(capacity: int, sample_size: int, min_size: int):
@@ -54,7 +49,6 @@ def n_step(window: Transition, done: jp.ndarray, discount) -> Transition:
     """Folds a window of single-step transitions (leading axis: n steps, oldest first) into
     one n-step transition from the oldest: rewards summed with discount**k until the first
     episode end inside the window, bootstrapping from the observation reached there."""
-    n = done.shape[0]
     weights = step_weights(done, discount)
     stop = last_step(done)
     at_stop = lambda x: jp.take_along_axis(x, stop.reshape(1, *stop.shape, *([1] * (x.ndim - 1 - stop.ndim))), axis=0)[0]
@@ -70,9 +64,6 @@ def n_step(window: Transition, done: jp.ndarray, discount) -> Transition:
         step_intrinsic=None if window.step_intrinsic is None else window.step_intrinsic[0],
         step_terminal=None if window.step_terminal is None else window.step_terminal[0],
         continued_obs=None if window.continued_obs is None else window.continued_obs[0],
-        privileged=None if window.privileged is None else window.privileged[0],
-        next_privileged=None if window.next_privileged is None else at_stop(window.next_privileged),
-        teacher_action=None if window.teacher_action is None else window.teacher_action[0],
     )
 
 
@@ -105,15 +96,6 @@ class Step(NamedTuple):
     prev_action: jp.ndarray | None = None
     actor_hidden: jp.ndarray | None = None
     critic_hidden: jp.ndarray | None = None
-    # hindsight relabelling's: the robot's (x, y, yaw) at obs and at next_obs, the episode's
-    # goal, the step's goal term of the reward and whether it collided
-    pose: jp.ndarray | None = None
-    next_pose: jp.ndarray | None = None
-    goal: jp.ndarray | None = None
-    goal_term: jp.ndarray | None = None
-    collision: jp.ndarray | None = None
-    privileged: jp.ndarray | None = None
-    next_privileged: jp.ndarray | None = None
 
 
 @struct.dataclass

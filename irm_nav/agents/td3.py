@@ -27,9 +27,7 @@ Q_ext + w * Q_int. The external output learns the external reward alone, with th
 n-step targets.
 
 With `agent.recurrent=gru` the actor and critics are recurrent (recurrent.py): the update
-below is the same, on inputs that are views of replayed sequences. The actor reads the
-observation alone and the critic, given an `Observed` input, also privileged features
-(`agent.privileged_critic`, networks.py).
+below is the same, on inputs that are views of replayed sequences.
 
 `update` is a pure (state, batch) -> (state, metrics) function. Built with a mesh axis name
 (data-parallel training), it averages its gradients over the devices, so every device
@@ -48,7 +46,7 @@ from jax import numpy as jp
 from irm_nav.agents import collectives, losses
 from irm_nav.agents.api import Algorithm
 from irm_nav.agents.common import adam, linear_schedule
-from irm_nav.agents.networks import Actor, Critic, actor_input, critic_input
+from irm_nav.agents.networks import Actor, Critic
 from irm_nav.agents.off_policy import OffPolicyAgent, OffPolicyConfig
 from irm_nav.agents.recurrent import RecurrentMemory, RecurrentNetworks
 from irm_nav.agents.replay import Transition
@@ -102,25 +100,22 @@ class LearnerState:
 class TD3Learner:
     """The learner of TD3 and DDPG (the off-policy agent's `Learner`)."""
 
-    def __init__(self, config, obs_size: int, action_size: int, intrinsic_head: bool = False, axis_name: str | None = None,
-                 privileged_size: int = 0):
+    def __init__(self, config, obs_size: int, action_size: int, intrinsic_head: bool = False, axis_name: str | None = None):
         self.c, self.axis_name = config.agent, axis_name
         self.intrinsic_head = intrinsic_head
         self.draws_exploration = bool(self.c.expl_noise_per_env)
         self.support = jp.linspace(self.c.critic_v_min, self.c.critic_v_max, self.c.critic_atoms) if self.c.critic_atoms else None
-        self.obs_size, self.action_size, self.privileged_size = obs_size, action_size, privileged_size
+        self.obs_size, self.action_size = obs_size, action_size
         self.memory = None  # a recurrent learner's carry while acting (off_policy.py reads it)
         if self.c.recurrent == "gru":
-            self.nets = RecurrentNetworks(config, obs_size, action_size, privileged_size)
+            self.nets = RecurrentNetworks(config, obs_size, action_size)
             self.actor_apply, self.critic_apply = self.nets.actor_apply, self.nets.critic_apply
             self.memory = RecurrentMemory(self.nets)
             return
         self.actor = Actor(tuple(config.hidden), action_size)
         outputs = self.c.critic_atoms if self.c.critic_atoms else 2 if intrinsic_head else 1
         self.critic = Critic(tuple(config.hidden), self.c.heads, outputs=outputs, layer_norm=self.c.critic_layernorm)
-        # the actor reads the observation alone; the critic also the privileged features of an `Observed` input
-        self.actor_apply = lambda params, x: self.actor.apply(params, actor_input(x))
-        self.critic_apply = lambda params, x, action: self.critic.apply(params, critic_input(x), action)
+        self.actor_apply, self.critic_apply = self.actor.apply, self.critic.apply
 
     def init(self, key: jax.Array, hyper) -> LearnerState:
         hyper = hyper.agent
@@ -130,7 +125,7 @@ class TD3Learner:
         else:
             obs, action = jp.zeros((1, self.obs_size)), jp.zeros((1, self.action_size))
             actor = self.actor.init(k_actor, obs)
-            critic = self.critic.init(k_critic, jp.zeros((1, self.obs_size + self.privileged_size)), action)
+            critic = self.critic.init(k_critic, obs, action)
         return LearnerState(
             actor=actor,
             critic=critic,
