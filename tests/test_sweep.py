@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import sys
 import threading
 
@@ -107,6 +108,21 @@ def test_small_sweep_writes_every_file_and_a_rerun_trains_nothing(small_sweep, c
     assert (second["trained"], second["skipped"]) == ([], ids)
     assert "done before, skipped" in capsys.readouterr().out
     assert {path: path.stat().st_mtime_ns for path in (folder / "cells").iterdir()} == saved  # not written again
+
+    # a cell saved before a field existed (the field at its default) is still done; one saved with another value is not
+    path = folder / "cells" / f"{ids[0]}.json"
+    original = path.read_text()
+    older = json.loads(original)
+    del older["config"]["agent"]["history"], older["config"]["env"]["robot"]
+    path.write_text(json.dumps(older))
+    assert sweep.main(args)["skipped"] == ids
+    older["config"]["agent"]["actor_lr"] = 0.5
+    path.write_text(json.dumps(older))
+    with pytest.raises(SystemExit):
+        sweep.main(args)
+    assert "was trained with other settings (agent.actor_lr)" in capsys.readouterr().err
+    path.write_text(original)
+    os.utime(path, ns=(saved[path], saved[path]))  # as saved, for the mtime checks below
 
     (folder / "table1.md").unlink()
     with pytest.raises(SystemExit) as exit_info:  # --report: the outputs again from the saved cells, the missing ones named

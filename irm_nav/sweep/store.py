@@ -16,7 +16,7 @@ import numpy as np
 from irm_nav import records
 from irm_nav.typed_config import ConfigError
 from irm_nav.sweep.plan import Cell, SweepConfig, seeds_of
-from irm_nav.training.config import config_to_json
+from irm_nav.training.config import config_from_json, config_to_json
 
 INCOMPLETE = 3  # exit code while cells are left
 
@@ -36,7 +36,7 @@ def is_done(sweep: SweepConfig, cell: Cell) -> bool:
     if not path.is_file():
         return False
     saved = json.loads(path.read_text())
-    wanted, had = _flat(records.jsonable(config_to_json(cell.config))), _flat(saved["config"])
+    wanted, had = _flat(records.jsonable(config_to_json(cell.config))), _flat(_as_read(saved["config"]))
     differ = sorted(k for k in wanted if had.get(k) != wanted[k])
     differ += [] if saved["seeds"] == seeds_of(sweep, cell.config, cell.method) else ["seeds"]
     differ += [] if sorted(other_scenes(saved)) == sorted(sweep.eval_scenes) else ["EVAL_SCENES"]
@@ -44,6 +44,16 @@ def is_done(sweep: SweepConfig, cell: Cell) -> bool:
     if differ:
         raise ConfigError(f"{path} was trained with other settings ({', '.join(differ)}); choose another NAME or remove it")
     return True
+
+
+def _as_read(saved: dict) -> dict:
+    """A saved cell's config as this code reads it (`config_from_json`): a field added to the
+    code after the cell was saved takes its default, the behaviour the cell was trained with,
+    so that a new option (default off) does not void the saved cells."""
+    try:
+        return records.jsonable(config_to_json(config_from_json(saved)))
+    except ConfigError:
+        return saved
 
 
 def _same_sets(record: dict, sweep: SweepConfig) -> bool:
