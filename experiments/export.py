@@ -5,10 +5,12 @@
 Writes policy.onnx (onnxruntime, or any ONNX runtime) and/or policy.npz (numpy alone, with
 irm_nav/deploy/runner.py), both taking the RAW observation in metres and radians (training's
 normalisation is folded in) and returning the action in [-1, 1]^2 and the command (v, w) in
-m/s and rad/s, and card.json: the observation's layout, units and normalisation, the action's
-map to (v, w), the lidar the policy expects, the training config and the held-out figures
-(summary.json's test and validation). The export checks itself before writing: each file's
-actions on probe observations equal the JAX policy's within 1e-5. docs/DEPLOY.md is the guide.
+m/s and rad/s; an actor with a memory (agent.history, agent.recurrent) also takes its state
+in and gives it out. And card.json: the observation's layout, units and normalisation, the
+action's map to (v, w), the state tensors and their reset, the lidar the policy expects, the
+training config and the held-out figures (summary.json's test and validation). The export
+checks itself before writing: each file's actions on probe observations equal the JAX
+policy's within 1e-5. docs/DEPLOY.md is the guide.
 """
 
 from __future__ import annotations

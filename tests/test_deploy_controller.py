@@ -148,7 +148,7 @@ def test_only_the_node_imports_rclpy_and_the_runner_needs_numpy_alone():
                  if imported(p) & {"rclpy", "geometry_msgs", "sensor_msgs", "nav_msgs"}]
     assert importers == ["irm_nav/deploy/ros2_node.py"]
     assert imported(ROOT / "irm_nav/deploy/runner.py") == {"numpy"}
-    assert len((ROOT / "irm_nav/deploy/runner.py").read_text().splitlines()) <= 32
+    assert len((ROOT / "irm_nav/deploy/runner.py").read_text().splitlines()) <= 60  # short enough to read whole: the layers, the two memories, the reset
 
 
 def test_the_launch_file_passes_every_parameter_the_node_declares():

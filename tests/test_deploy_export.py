@@ -102,7 +102,7 @@ def test_the_card_holds_the_contract_config_and_held_out_figures(runs):
         assert layout[0]["from_deg"] == -90 and layout[-5]["to_deg"] == 90 and len(layout[0]["training_beams_deg"]) == 9
         np.testing.assert_allclose(card["observation"]["normalization"]["obs_scale"],
                                    np.asarray(observation.scale(c, policy.env.arena_diagonal)), rtol=1e-6)
-        assert card["export_check"]["max_abs_action_diff_onnx"] <= 1e-5 and card["actor"]["recurrent_state"] == []
+        assert card["export_check"]["max_abs_action_diff_onnx"] <= 1e-5 and card["actor"]["state"] == [] and card["actor"]["memory"] == "none"
         assert card["actor"]["head"] == ("mean" if name == "sac" else "action")
         ops = {node.op_type for node in onnx.load(target / "policy.onnx").graph.node}
         assert ops <= {"Div", "MatMul", "Add", "Relu", "Slice", "Tanh", "Mul"}

@@ -67,7 +67,7 @@ class Controller:
         self.odom: tuple[Pose2D, float] | None = None
         self.goal: Pose2D | None = None
         self.previous = twists.Twist.stop()
-        self.state = None  # a recurrent policy's state; None for feed-forward ones
+        self.state = None  # the policy's memory (runner.Runner's state); None starts an episode over
 
     def on_scan(self, msg, now: float) -> None:
         self.scan = (scans.from_msg(msg), float(now))

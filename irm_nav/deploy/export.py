@@ -1,6 +1,7 @@
 """A run's deterministic actor as files a robot runs without JAX: an ONNX model built with
-onnx.helper (Div, MatMul, Add, Relu, Slice, Tanh, Mul), a numpy `.npz` for `runner.Runner`,
-and card.json (the contract, the training config, the held-out figures).
+onnx.helper (Div, MatMul, Add, Relu, Slice, Tanh, Mul; with a memory also Concat, Sigmoid,
+Sub, Identity), a numpy `.npz` for `runner.Runner`, and card.json (the contract, the
+training config, the held-out figures).
 
 Both files take the RAW observation (card.json's layout, metres and radians) and fold in
 training's normalisation (a division by the card's `obs_scale`); both return the action in
@@ -10,12 +11,20 @@ What an actor is to the exporter (`ActorGraph`): Dense layers with ReLU between 
 the action tanh of the last layer's first `action_size` outputs. That is TD3's and DDPG's
 actor (its outputs are the action's), SAC's squashed Gaussian (the mean's outputs come first:
 tanh(mean) is its deterministic action) and A3C's Gaussian policy (outputs: the mean).
-`state` names a recurrent actor's state tensors: every actor here is feed-forward, so it is
-empty; a recurrent one adds inputs `state_in/<name>` and outputs `state_out/<name>` to the
-ONNX graph and arrays to the runner, whose interface already takes and returns a state.
+
+An actor with a memory (agents/memory.py) carries state tensors from step to step: ONNX
+inputs `state_in/<name>` and outputs `state_out/<name>`, the runner's `state` dict.
+`agent.history=k`: `frames`, the previous k - 1 raw observations, oldest first; the MLP reads
+them and the observation (k observations) and `state_out/frames` drops the oldest. At an
+episode's first step `frames` holds its first observation k - 1 times, so that the stack
+holds it k times, as History's `fresh` rule does. `agent.recurrent=gru`: `h`, the actor's GRU
+hidden state, and `prev_action`, the action of the step before; the core reads (observation,
+prev_action), the MLP (new h, observation); both are zeros at an episode's first step, as
+RecurrentMemory's carry is. `runner.reset_state` is that rule for both files.
 
 Every export checks itself: the files' actions on probe observations drawn over the
-observation's ranges must equal the JAX policy's within `TOLERANCE`, or nothing is written.
+observation's ranges (played as short episodes by an actor with a memory, from the reset
+state) must equal the JAX policy's within `TOLERANCE`, or nothing is written.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
+import jax
 import numpy as np
 import onnx
 from jax import numpy as jp
@@ -32,14 +42,16 @@ from onnx import TensorProto, helper, numpy_helper
 
 from irm_nav import records
 from irm_nav.envs import observation
+from irm_nav.evaluation.protocol import MemoryPolicy
 from irm_nav.training.runs import load_policy
 from irm_nav.deploy import contract as contracts
 from irm_nav.deploy.policy import BACKENDS, CARD, FILES, onnx_runner
-from irm_nav.deploy.runner import Runner
+from irm_nav.deploy.runner import GRU_WEIGHTS, Runner
 
 FORMATS = BACKENDS
 TOLERANCE = 1e-5  # max |action difference| the export check allows
 PROBES = 2048  # probe observations of the export check
+PROBE_STEPS = 8  # steps of each probe episode of an actor with a memory (PROBES / PROBE_STEPS episodes)
 OPSET = 17
 
 
@@ -51,11 +63,44 @@ class ActorGraph(NamedTuple):
     layers: list  # (kernel (in, out), bias (out,)) float32 per Dense layer, ReLU between them
     action_size: int  # the action is tanh of the last layer's first action_size outputs
     head: str  # what those outputs are: "action" (TD3, DDPG) or "mean" (a Gaussian's, SAC and A3C)
-    state: tuple = ()  # (name, shape) of each recurrent state tensor; () for a feed-forward actor
+    memory: str = "none"  # "none", "history" (agent.history=k) or "gru" (agent.recurrent=gru)
+    history: int = 1  # k: observations the MLP reads (history)
+    gru: dict | None = None  # the GRU core's kernels and biases by runner.GRU_WEIGHTS name (gru)
+
+    @property
+    def state(self) -> tuple:
+        """(name, size) of each state tensor, carried as (batch, size); () without a memory."""
+        if self.memory == "history":
+            return (("frames", self.layers[0][0].shape[0] // self.history * (self.history - 1)),)
+        if self.memory == "gru":
+            return (("h", self.gru["hr_kernel"].shape[0]), ("prev_action", self.action_size))
+        return ()
 
 
-def actor_graph(params: dict, action_size: int) -> ActorGraph:
-    """The actor of a run's parameters by module (`Policy.params`)."""
+RESET = {"frames": "the episode's first raw observation k - 1 times (the stack then holds it k times)",
+         "h": "zeros", "prev_action": "zeros"}
+HOLDS = {"frames": "the previous k - 1 raw observations, oldest first", "h": "the actor's GRU hidden state",
+         "prev_action": "the action of the step before, in [-1, 1]"}
+
+
+def gru_weights(tree: dict) -> dict:
+    """A flax GRUCell's parameters by runner.GRU_WEIGHTS name."""
+    try:
+        return {name: np.asarray(tree[name[:2]][name[3:]], np.float32) for name in GRU_WEIGHTS}
+    except KeyError:
+        raise ExportError(f"the actor's GRU has parameters {', '.join(sorted(tree))}; the exporter reads flax's GRUCell (ir, iz, in, hr, hz, hn)") from None
+
+
+def actor_graph(params: dict, action_size: int, history: int = 1) -> ActorGraph:
+    """The actor of a run's parameters by module (`Policy.params`); `history`: agent.history."""
+    if "actor" in params and "gru" in params["actor"]["params"]:  # agent.recurrent=gru: a GRU core and an MLP head
+        tree = params["actor"]["params"]
+        mlp = tree["mlp"]
+        names = [f"dense_{i}" for i in range(len(mlp))]
+        if sorted(mlp) != sorted(names) or mlp[names[-1]]["bias"].shape[0] != action_size:
+            raise ExportError(f"the recurrent actor's head has layers the exporter does not know ({', '.join(sorted(mlp))}); it exports Dense + ReLU stacks with {action_size} outputs")
+        layers = [(np.asarray(mlp[n]["kernel"], np.float32), np.asarray(mlp[n]["bias"], np.float32)) for n in names]
+        return ActorGraph(layers, action_size, "action", memory="gru", gru=gru_weights(tree["gru"]))
     if "actor" in params:  # TD3 / DDPG (outputs: the action's) or SAC (outputs: mean, then log std)
         tree, kind, heads = params["actor"], "the actor", {action_size: "action", 2 * action_size: "mean"}
     elif "A3C" in params:  # outputs: the mean (the log std is a parameter of its own)
@@ -70,6 +115,8 @@ def actor_graph(params: dict, action_size: int) -> ActorGraph:
     outputs = layers[-1][1].shape[0]
     if outputs not in heads:
         raise ExportError(f"{kind}'s last layer has {outputs} outputs; an action of {action_size} needs {' or '.join(map(str, heads))}")
+    if history > 1:
+        return ActorGraph(layers, action_size, heads[outputs], memory="history", history=history)
     return ActorGraph(layers, action_size, heads[outputs])
 
 
@@ -85,13 +132,54 @@ def command_map(contract: contracts.Contract) -> tuple[np.ndarray, np.ndarray]:
     return np.array([0.5 * contract.v_max, contract.w_max], np.float32), np.array([0.5 * contract.v_max, 0.0], np.float32)
 
 
+def dense(name: str, x: str, kernel: np.ndarray, bias: np.ndarray | None) -> tuple[list, list, str]:
+    """(initializers, nodes, output) of x @ kernel (+ bias), the tensors named after `name`."""
+    init = [numpy_helper.from_array(kernel, f"{name}_kernel")]
+    nodes = [helper.make_node("MatMul", [x, f"{name}_kernel"], [f"{name}_matmul"])]
+    if bias is None:
+        return init, nodes, f"{name}_matmul"
+    init.append(numpy_helper.from_array(bias, f"{name}_bias"))
+    nodes.append(helper.make_node("Add", [f"{name}_matmul", f"{name}_bias"], [name]))
+    return init, nodes, name
+
+
+def gru_nodes(gru: dict, x: str, h: str, out: str) -> tuple[list, list]:
+    """flax's GRUCell as ONNX nodes: r = sigmoid(x W_ir + b_ir + h W_hr), z likewise,
+    n = tanh(x W_in + b_in + r * (h W_hn + b_hn)), out = (1 - z) * n + z * h."""
+    init, nodes, t = [numpy_helper.from_array(np.ones(1, np.float32), "gru_one")], [], {}
+    for name in ("ir", "iz", "in", "hr", "hz", "hn"):
+        i, n, t[name] = dense(f"gru_{name}", x if name[0] == "i" else h, gru[f"{name}_kernel"], gru.get(f"{name}_bias"))
+        init, nodes = init + i, nodes + n
+    nodes += [helper.make_node("Add", [t["ir"], t["hr"]], ["gru_r_pre"]), helper.make_node("Sigmoid", ["gru_r_pre"], ["gru_r"]),
+              helper.make_node("Add", [t["iz"], t["hz"]], ["gru_z_pre"]), helper.make_node("Sigmoid", ["gru_z_pre"], ["gru_z"]),
+              helper.make_node("Mul", ["gru_r", t["hn"]], ["gru_r_hn"]), helper.make_node("Add", [t["in"], "gru_r_hn"], ["gru_n_pre"]),
+              helper.make_node("Tanh", ["gru_n_pre"], ["gru_n"]),
+              helper.make_node("Sub", ["gru_one", "gru_z"], ["gru_keep_n"]), helper.make_node("Mul", ["gru_keep_n", "gru_n"], ["gru_new"]),
+              helper.make_node("Mul", ["gru_z", h], ["gru_old"]), helper.make_node("Add", ["gru_new", "gru_old"], [out])]
+    return init, nodes
+
+
 def onnx_model(graph: ActorGraph, contract: contracts.Contract) -> onnx.ModelProto:
-    """The actor as an ONNX graph: observation (batch, obs) -> action (batch, 2), command (batch, 2)."""
-    if graph.state:
-        raise ExportError("a recurrent actor's state tensors are not built into the ONNX graph yet")
-    init = [numpy_helper.from_array(obs_scale(contract), "obs_scale")]
-    nodes = [helper.make_node("Div", ["observation", "obs_scale"], ["x0"])]
+    """The actor as an ONNX graph: observation (batch, obs) and state_in/<name> (batch, size)
+    -> action (batch, 2), command (batch, 2) and state_out/<name> (batch, size)."""
+    scale = obs_scale(contract)
+    if graph.memory == "history":  # the MLP reads (frames, observation), each raw observation divided by the scale
+        init = [numpy_helper.from_array(np.tile(scale, graph.history), "obs_scale")]
+        d, total = contract.observation_size, contract.observation_size * graph.history
+        init += [numpy_helper.from_array(np.array(v, np.int64), n) for n, v in (("frames_start", [d]), ("frames_end", [total]), ("frames_axis", [-1]))]
+        nodes = [helper.make_node("Concat", ["state_in/frames", "observation"], ["stack"], axis=-1),
+                 helper.make_node("Slice", ["stack", "frames_start", "frames_end", "frames_axis"], ["state_out/frames"]),
+                 helper.make_node("Div", ["stack", "obs_scale"], ["x0"])]
+    else:
+        init = [numpy_helper.from_array(scale, "obs_scale")]
+        nodes = [helper.make_node("Div", ["observation", "obs_scale"], ["x0"])]
     x = "x0"
+    if graph.memory == "gru":  # the core reads (observation, prev_action), the MLP (new h, observation)
+        gru_init, gru = gru_nodes(graph.gru, "core_in", "state_in/h", "state_out/h")
+        init += gru_init
+        nodes += [helper.make_node("Concat", ["x0", "state_in/prev_action"], ["core_in"], axis=-1), *gru,
+                  helper.make_node("Concat", ["state_out/h", "x0"], ["head_in"], axis=-1)]
+        x = "head_in"
     for i, (kernel, bias) in enumerate(graph.layers):
         init += [numpy_helper.from_array(kernel, f"kernel_{i}"), numpy_helper.from_array(bias, f"bias_{i}")]
         nodes += [helper.make_node("MatMul", [x, f"kernel_{i}"], [f"matmul_{i}"]), helper.make_node("Add", [f"matmul_{i}", f"bias_{i}"], [f"dense_{i}"])]
@@ -107,9 +195,11 @@ def onnx_model(graph: ActorGraph, contract: contracts.Contract) -> onnx.ModelPro
     init += [numpy_helper.from_array(scale, "command_scale"), numpy_helper.from_array(offset, "command_offset")]
     nodes += [helper.make_node("Tanh", [x], ["action"]), helper.make_node("Mul", ["action", "command_scale"], ["command_scaled"]),
               helper.make_node("Add", ["command_scaled", "command_offset"], ["command"])]
-    batch = ["batch", None]
-    inputs = [helper.make_tensor_value_info("observation", TensorProto.FLOAT, [batch[0], contract.observation_size])]
-    outputs = [helper.make_tensor_value_info(name, TensorProto.FLOAT, [batch[0], graph.action_size]) for name in ("action", "command")]
+    if graph.memory == "gru":
+        nodes.append(helper.make_node("Identity", ["action"], ["state_out/prev_action"]))
+    tensor = lambda name, size: helper.make_tensor_value_info(name, TensorProto.FLOAT, ["batch", size])
+    inputs = [tensor("observation", contract.observation_size), *(tensor(f"state_in/{n}", size) for n, size in graph.state)]
+    outputs = [tensor("action", graph.action_size), tensor("command", graph.action_size), *(tensor(f"state_out/{n}", size) for n, size in graph.state)]
     model = helper.make_model(helper.make_graph(nodes, "irm_nav_actor", inputs, outputs, init), opset_imports=[helper.make_opsetid("", OPSET)],
                               producer_name="irm_nav", ir_version=8)
     onnx.checker.check_model(model)
@@ -119,8 +209,10 @@ def onnx_model(graph: ActorGraph, contract: contracts.Contract) -> onnx.ModelPro
 def write_npz(path: Path, graph: ActorGraph, contract: contracts.Contract) -> Path:
     scale, offset = command_map(contract)
     arrays = {f"{kind}_{i}": a for i, layer in enumerate(graph.layers) for kind, a in zip(("kernel", "bias"), layer)}
+    if graph.memory == "gru":
+        arrays.update({f"gru_{name}": a for name, a in graph.gru.items()})
     np.savez(path, obs_scale=obs_scale(contract), layers=len(graph.layers), action_size=graph.action_size, command_scale=scale,
-             command_offset=offset, **arrays)
+             command_offset=offset, memory=graph.memory, history=graph.history, **arrays)
     return path
 
 
@@ -133,12 +225,39 @@ def probe_observations(contract: contracts.Contract, count: int = PROBES, seed: 
     return rng.uniform(low, high, (count, contract.observation_size)).astype(np.float32)
 
 
-def jax_actions(policy, contract: contracts.Contract, raw: np.ndarray) -> np.ndarray:
-    """The run's JAX policy on raw observations, normalised as training normalised them."""
+def jax_actions(policy, contract: contracts.Contract, raw: np.ndarray, first: np.ndarray | None = None) -> np.ndarray:
+    """The run's JAX policy on raw observations, normalised as training normalised them.
+    A `MemoryPolicy` plays raw (T, N, obs) as N episodes over T steps, its carry restarted
+    where `first` (T, N) marks an episode's first step (default: at step 0 only)."""
     x = jp.asarray(raw, jp.float32)
     if contract.normalize_obs:
         x = observation.normalize(contract, x, contract.arena_diagonal)
-    return np.asarray(policy.act(x))
+    if not isinstance(policy.act, MemoryPolicy):
+        return np.asarray(policy.act(x))
+    memory = policy.act
+    first = np.zeros(raw.shape[:2], bool) if first is None else np.array(first, bool)
+    first[0] = True
+
+    def step(carry, inputs):
+        obs, fresh = inputs
+        start = memory.init_carry(obs.shape[0])
+        carry = jax.tree.map(lambda s, c: jp.where(fresh.reshape(-1, *[1] * (c.ndim - 1)), s, c), start, carry)
+        action, carry = memory.apply(obs, carry)
+        return carry, action
+
+    return np.asarray(jax.jit(lambda x, first: jax.lax.scan(step, memory.init_carry(x.shape[1]), (x, first))[1])(x, jp.asarray(first)))
+
+
+def file_actions(act, raw: np.ndarray, memory: bool) -> np.ndarray:
+    """An exported file's actions (`act`: runner.Runner's interface) on raw observations:
+    with a memory, raw (T, N, obs) played as N episodes from the reset state (state None)."""
+    if not memory:
+        return act(raw)[0]
+    actions, state = [], None
+    for obs in raw:
+        action, _, state = act(obs, state)
+        actions.append(action)
+    return np.stack(actions)
 
 
 def card(policy, contract: contracts.Contract, graph: ActorGraph, run_dir: Path, files: dict, check: dict) -> dict:
@@ -158,7 +277,10 @@ def card(policy, contract: contracts.Contract, graph: ActorGraph, run_dir: Path,
                                 "from_action": "v = (a0 + 1) / 2 * v_max (never backwards), w = a1 * w_max",
                                 "scale": scale.tolist(), "offset": offset.tolist()}},
         "actor": {"layers": [list(k.shape) for k, _ in graph.layers], "hidden_activation": "relu", "head": graph.head,
-                  "action": "tanh of the last layer's first action_size outputs", "recurrent_state": [list(s) for s in graph.state]},
+                  "action": "tanh of the last layer's first action_size outputs", "memory": graph.memory,
+                  "history": graph.history, "gru_size": graph.gru["hr_kernel"].shape[0] if graph.gru else None,
+                  "state": [{"input": f"state_in/{n}", "output": f"state_out/{n}", "shape": ["batch", size], "holds": HOLDS[n],
+                             "reset": f"at an episode's first step: {RESET[n]}"} for n, size in graph.state]},
         "contract": contract.to_json(),
         "observation": {"size": contract.observation_size, "layout": contracts.layout(contract),
                         "normalization": {"applied_in_files": contract.normalize_obs, "obs_scale": obs_scale(contract).tolist(),
@@ -185,20 +307,22 @@ def export(run_dir: str | Path, out: str | Path | None = None, formats: tuple[st
     run_dir = Path(run_dir)
     policy = load_policy(run_dir, step)
     contract = contracts.from_env(policy.env)
-    graph = actor_graph(policy.params, policy.env.action_size)
+    graph = actor_graph(policy.params, policy.env.action_size, getattr(policy.trained.agent, "history", 1))
     probes = probe_observations(contract)
+    if graph.state:  # short episodes from the reset state, so that the state tensors are checked too
+        probes = probes.reshape(PROBE_STEPS, -1, contract.observation_size)
     reference = jax_actions(policy, contract, probes)
     out = Path(out) if out is not None else run_dir / "export"
-    files, check = {}, {"probes": len(probes), "tolerance": TOLERANCE}
+    files, check = {}, {"probes": PROBES, "probe_steps": PROBE_STEPS if graph.state else 1, "tolerance": TOLERANCE}
     with tempfile.TemporaryDirectory() as scratch:
         written = {}
         for fmt in formats:
             path = Path(scratch) / FILES[fmt]
             if fmt == "onnx":
                 onnx.save(onnx_model(graph, contract), path)
-                action = onnx_runner(path)(probes)[0]
+                action = file_actions(onnx_runner(path), probes, bool(graph.state))
             else:
-                action = Runner(write_npz(path, graph, contract))(probes)[0]
+                action = file_actions(Runner(write_npz(path, graph, contract)), probes, bool(graph.state))
             diff = float(np.max(np.abs(action - reference)))
             if not diff <= TOLERANCE:
                 raise ExportError(f"the {fmt} file's actions differ from the JAX policy's by {diff:.2e} > {TOLERANCE:g} on probe observations")

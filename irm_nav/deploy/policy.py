@@ -12,7 +12,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from irm_nav.deploy import contract as contracts
-from irm_nav.deploy.runner import Runner
+from irm_nav.deploy.runner import Runner, reset_state
 
 BACKENDS = ("onnx", "npz")
 FILES = {"onnx": "policy.onnx", "npz": "policy.npz"}
@@ -26,15 +26,23 @@ class Exported(NamedTuple):
 
 
 def onnx_runner(path: Path) -> Callable:
-    """(raw observation(s), state=None) -> (action, command, state) with onnxruntime on the CPU."""
+    """(raw observation(s), state=None) -> (action, command, state) with onnxruntime on the CPU;
+    the graph's state_in/<name> inputs get runner.reset_state's at an episode's first step (state None)."""
     import onnxruntime  # the deploy extra; the numpy file runs without it
 
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    sizes = {i.name.removeprefix("state_in/"): i.shape[-1] for i in session.get_inputs() if i.name.startswith("state_in/")}
+    names = ["action", "command", *(f"state_out/{n}" for n in sizes)]
 
     def act(obs, state=None):
         obs = np.asarray(obs, np.float32)
-        action, command = session.run(["action", "command"], {"observation": obs.reshape(-1, obs.shape[-1])})
-        return action.reshape(*obs.shape[:-1], -1), command.reshape(*obs.shape[:-1], -1), state
+        batch = lambda x, size: np.asarray(x, np.float32).reshape(-1, size)
+        feeds = {"observation": batch(obs, obs.shape[-1])}
+        if sizes:
+            state = reset_state(sizes, obs) if state is None else state
+            feeds.update({f"state_in/{n}": batch(state[n], size) for n, size in sizes.items()})
+        action, command, *out = (x.reshape(*obs.shape[:-1], -1) for x in session.run(names, feeds))
+        return action, command, dict(zip(sizes, out)) if sizes else state
 
     return act
 
