@@ -78,7 +78,7 @@ def test_dwa_never_picks_a_command_whose_arc_hits_what_the_lidar_sees(robot_name
     rng = np.random.default_rng(0)
     choose = jax.jit(lambda o: dwa.choose(o, env, config))
     picked_moving = filtered = 0
-    for _ in range(40):
+    for _ in range(80):
         near = rng.uniform(size=cfg.n_bins) < 0.4  # a few obstacles, some within what the robot's 1 s arcs reach
         sectors = np.where(near, rng.uniform(*NEAR[robot_name], cfg.n_bins), cfg.lidar_max_range)
         sectors = np.minimum(sectors, cfg.lidar_max_range)
@@ -99,7 +99,7 @@ def test_dwa_never_picks_a_command_whose_arc_hits_what_the_lidar_sees(robot_name
             assert not hit, (sectors, v, w)
             picked_moving += v > 0.05
         filtered += (~decision["admissible"]).any()
-    assert picked_moving >= 10 and filtered >= 10  # it moves, and some commands in its window would have hit
+    assert picked_moving >= 20 and filtered >= 15  # it moves, and some commands in its window would have hit
 
 
 def test_the_random_rows_test_is_the_rollout_of_its_actions(get_env):
