@@ -17,13 +17,16 @@
 #       sparse    the primary family on static_maze, sparse reward
 #       trap      the primary family on the trap probe (sparse), the reference rows
 #       reference the reference policies on every scene (and procedural_maze's held-out mazes)
+#     past the paper (docs/DETOUR.md; validation pairs):
+#       levers    td3 alone and with each detour lever (history 4, curriculum, privileged shaping,
+#                 curriculum + shaping), static_maze dense, equal env steps and gradient steps
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
 #   OUT=folder (default docs/data/results/study), BUDGET_S=s (start no program after s seconds; rerun the
 #   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
 #   SHARE=s VARIANT="..." (the bonus chosen on validation, for e1, dense, sparse, trap), DRAWS=episode|time
 #   (the pair draws chosen by the pilot, for every part after it).
 set -eu
-part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference}
+part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers}
 out=${OUT:-docs/data/results/study}
 py=${PYTHON:-python3}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
@@ -58,8 +61,11 @@ case $part in
     sweep NAME=sparse STEPS=240000 SEEDS=${2:-28} REWARDS=sparse METHODS="$arms" PAIR_WITH=td3 ;;
   trap)
     sweep NAME=trap STEPS=100000 SEEDS=${2:-28} SCENES=trap_probe REWARDS=sparse METHODS="$arms,planner,dwa,random" PAIR_WITH=td3 ;;
+  levers)
+    l="td3,td3:agent.history=4,td3:curriculum.pool=256,td3:privileged.shaping=1,td3:curriculum.pool=256;privileged.shaping=1"
+    sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-5} REWARDS=dense METHODS="$l" PAIR_WITH=td3 TRACE=0 ;;
   reference)
     sweep NAME=reference METHODS=planner,dwa,random REWARDS=dense SEEDS=5 SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze,trap_probe \
       EVAL_SCENES=procedural_maze:test ;;
-  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap or reference" >&2; exit 2 ;;
+  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference or levers" >&2; exit 2 ;;
 esac

@@ -1,7 +1,7 @@
 """`python -m experiments.sweep`: trains and tests a grid of methods x seeds x scenes x reward
 modes x fields given as lists, and writes Table 1, its paired comparisons and figures.
 
-    python -m experiments.sweep [--quick] [--report] [NAME=table1] [METHODS=ddpg,a3c,td3,icm_td3,irm_td3]
+    python -m experiments.sweep [--quick] [--report] [NAME=table1] [METHODS=<the registry's algorithms>]
         [SEEDS=5] [SCENES=static_maze] [REWARDS=dense,sparse] [PRESET=gpu|cpu] [STEPS=n] [NUM_ENVS=n]
         [EPISODES=n] [PAIR_WITH=td3] [EVAL_SCENES=...] [BUDGET_S=0] [OUT=results] [--ray [ADDRESS]]
         [field=value ...] [field='v1|v2' ...]
@@ -26,7 +26,7 @@ from irm_nav import cli, records
 from irm_nav.training import compile_cache
 from irm_nav.typed_config import replace_checked
 from irm_nav.sweep import local, store
-from irm_nav.sweep.plan import QUICK, SweepConfig, plan
+from irm_nav.sweep.plan import QUICK, SweepConfig, method_choices, plan
 from irm_nav.training.config import TrainConfig
 
 COMMAND = cli.Command(
@@ -34,7 +34,7 @@ COMMAND = cli.Command(
     doc=__doc__,
     options={
         "NAME": cli.Option("results go to OUT/NAME/ (default table1)"),
-        "METHODS": cli.Option("comma-separated: ddpg, a3c, td3, icm_td3, irm_td3 (and arms method:field=value;...), planner, dwa, random"),
+        "METHODS": cli.Option(f"comma-separated: {', '.join(method_choices())} (and arms method:field=value;...)"),
         "SEEDS": cli.Option("seeds per cell (default 5)"),
         "SCENES": cli.Option("comma-separated training scenes (default static_maze)"),
         "REWARDS": cli.Option("comma-separated reward modes: dense, sparse (default both)"),

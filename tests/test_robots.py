@@ -158,6 +158,7 @@ def test_every_scene_steps_with_the_turtlebot(get_env, name):
     assert np.isin(np.asarray(states.info["outcome"]), [envs.RUNNING, envs.GOAL, envs.COLLISION, envs.TIMEOUT]).all()
 
 
+@pytest.mark.slow
 def test_a_turtlebot_run_trains(tmp_path):
     # python -m irm_nav.train ENV=empty PRESET=test STEPS=1600 env.robot=turtlebot3
     summary = train.main(["ENV=empty", "PRESET=test", "STEPS=1600", "env.robot=turtlebot3", f"OUT={tmp_path}"])

@@ -27,7 +27,7 @@ import optax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav.agents import collectives, losses
+from irm_nav.agents import collectives, losses, privileged
 from irm_nav.agents.api import AgentConfig, Algorithm
 from irm_nav.agents.common import RunningMeanStd, adam, episode_metrics, filled
 from irm_nav.agents.networks import GaussianPolicy, Value
@@ -80,7 +80,7 @@ class A3CAgent:
     def __init__(self, config, env, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
         self.ac = config.agent
-        self.env = AutoReset(env, config.pair_draws)
+        self.env = AutoReset(privileged.training_env(env, config), config.pair_draws)
         self.num_envs = config.num_envs // (config.devices if axis_name else 1)  # this device's
         self.env_steps_per_iteration = self.ac.env_steps_per_iteration(config.num_envs)  # all devices' environments, n steps each
         self.policy_net = GaussianPolicy(tuple(config.hidden), env.action_size)

@@ -11,7 +11,6 @@ from jax import numpy as jp
 
 from irm_nav.agents import collectives
 from irm_nav.envs import COLLISION, GOAL, TIMEOUT
-from irm_nav.envs.reward import TERMS
 
 OBS_CLIP = 5.0  # normalised observations are clipped to +-OBS_CLIP (as RND does)
 
@@ -82,8 +81,8 @@ def episode_metrics(env_state, reward, intrinsic, episode_return, episode_intrin
         "sum/reward_external_abs": jp.sum(jp.abs(reward)),
         "sum/reward_intrinsic": jp.sum(intrinsic),
         "sum/reward_intrinsic_abs": jp.sum(jp.abs(intrinsic)),
-        # the reward's terms (irm_nav/envs/reward.py), where the env reports them
-        **{f"sum/reward_{n}": jp.sum(env_state.metrics[f"reward/{n}"]) for n in TERMS if f"reward/{n}" in env_state.metrics},
+        # the reward's terms (irm_nav/envs/reward.py, and the shaping of agents/privileged.py), where the env reports them
+        **{f"sum/reward_{k.removeprefix('reward/')}": jp.sum(v) for k, v in env_state.metrics.items() if k.startswith("reward/")},
     }
     keep = 1.0 - done
     return episode_return * keep, episode_intrinsic * keep, metrics

@@ -56,12 +56,28 @@ def actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Ap
     """Deterministic policy gradient through the first critic head: -mean Q_1(s, pi(s)); with
     an intrinsic value output, -mean (Q_1,ext + intrinsic_weight * Q_1,int); with a
     distributional critic (`support`), Q_1 is the expectation of its atoms."""
-    q = critic_apply(critic_params, obs, actor_apply(actor_params, obs))[0]
+    return -jp.mean(_policy_value(actor_params, actor_apply, critic_params, critic_apply, obs, actor_apply(actor_params, obs), intrinsic_weight, support))
+
+
+def _policy_value(actor_params, actor_apply, critic_params, critic_apply, obs, action, intrinsic_weight, support) -> jp.ndarray:
+    q = critic_apply(critic_params, obs, action)[0]
     if support is not None:
-        q = jp.sum(jax.nn.softmax(q, axis=-1) * support, axis=-1)
-    elif intrinsic_weight is not None:
-        q = q[..., 0] + intrinsic_weight * q[..., 1]
-    return -jp.mean(q)
+        return jp.sum(jax.nn.softmax(q, axis=-1) * support, axis=-1)
+    if intrinsic_weight is not None:
+        return q[..., 0] + intrinsic_weight * q[..., 1]
+    return q
+
+
+def taught_actor_loss(actor_params, actor_apply: Apply, critic_params, critic_apply: Apply, obs, teacher_action, teacher_weight,
+                      intrinsic_weight=None, support=None) -> tuple[jp.ndarray, jp.ndarray]:
+    """TD3+BC's actor loss (Fujimoto and Gu 2021) with a teacher's actions as the behaviour:
+    -mean Q / mean |Q| (the scale without gradient) + teacher_weight * mean ||pi(s) - a_teacher||^2,
+    and the imitation error. The first term is the deterministic policy gradient up to a
+    positive scale, so at teacher_weight 0 the actor follows the critic alone."""
+    action = actor_apply(actor_params, obs)
+    q = _policy_value(actor_params, actor_apply, critic_params, critic_apply, obs, action, intrinsic_weight, support)
+    imitation = jp.mean(jp.sum(jp.square(action - teacher_action), axis=-1))
+    return -jp.mean(q) / jax.lax.stop_gradient(jp.maximum(jp.mean(jp.abs(q)), 1e-6)) + teacher_weight * imitation, imitation
 
 
 def c51_target(

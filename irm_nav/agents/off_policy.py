@@ -45,9 +45,10 @@ import jax
 from flax import struct
 from jax import numpy as jp
 
-from irm_nav.agents import collectives
+from irm_nav.agents import collectives, privileged
 from irm_nav.agents.api import AgentConfig
 from irm_nav.agents.common import episode_metrics, filled, linear_schedule
+from irm_nav.agents.curriculum import Curriculum
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicState
 from irm_nav.agents.memory import History, NoMemory
 from irm_nav.agents.recurrent import fold
@@ -148,6 +149,7 @@ class OffPolicyState:
     episode_intrinsic: jp.ndarray  # (N,)
     exploration: jp.ndarray  # (N,) each environment's exploration parameter (the learner's)
     memory: Any = None  # what acting carries between steps (agents/memory.py): None, the observation history, the recurrent cores' states
+    curriculum: Any = None  # the pool of training pairs (agents/curriculum.py), None without one
 
 
 def add_when(buffer, state, items: Transition, valid) -> object:
@@ -168,10 +170,12 @@ class OffPolicyAgent:
     def __init__(self, learner_class, config, env, axis_name: str | None = None):
         self.config, self.axis_name = config, axis_name
         ac, ic = self.ac, self.ic = config.agent, config.intrinsic
-        self.env = AutoReset(env, config.pair_draws)
+        self.env = AutoReset(privileged.training_env(env, config), config.pair_draws)
         shards = config.devices if axis_name else 1
         self.num_envs, self.batch_size = config.num_envs // shards, ac.batch_size // shards  # this device's
         self.env_steps_per_iteration = ac.env_steps_per_iteration(config.num_envs)  # all devices' environments, one step each
+        self.curriculum = Curriculum(config.curriculum, env, self.num_envs) if config.curriculum.pool else None
+        self.teacher = privileged.teacher(env, config)
         obs_size, action_size = env.observation_size, env.action_size
         uses_intrinsic = bool(ic.modules)
         head = uses_intrinsic and ic.value == "separate"
@@ -196,7 +200,8 @@ class OffPolicyAgent:
             self._example_step = self._step_example(obs_size, action_size)
         else:
             self.buffer = make_buffer(ac.buffer_size // shards, sample, min_size=self.batch_size)
-        self._example = example_transition(obs_size * ac.history, action_size, step_fields=head, continued=head and not ic.episodic)
+        self._example = example_transition(obs_size * ac.history, action_size, step_fields=head, continued=head and not ic.episodic,
+                                           teacher=self.teacher is not None)
 
     def _step_example(self, obs_size: int, action_size: int) -> Step:
         """A zero step of the time-ordered buffer, with what the memory records."""
@@ -241,6 +246,7 @@ class OffPolicyAgent:
             episode_intrinsic=zeros,
             exploration=exploration,
             memory=self.memory.init(self.num_envs),
+            curriculum=self.curriculum.init(env_state) if self.curriculum else None,
         )
 
     def _first_exploration(self, key):
@@ -263,6 +269,7 @@ class OffPolicyAgent:
             episode_intrinsic=True,
             exploration=True,
             memory=filled(state.memory, True),
+            curriculum=filled(state.curriculum, True),
         )
         if state.intrinsic is not None:
             local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True, ext_return=True))
@@ -294,18 +301,28 @@ class OffPolicyAgent:
         uniform = jax.random.uniform(k_random, (self.num_envs, 2), minval=-1.0, maxval=1.0)
         action = jp.where(state.env_steps < ac.learning_starts, uniform, explored)
 
-        env_state = jax.vmap(self.env.step)(state.env_state, action)
+        curriculum, metrics, pool = state.curriculum, {}, {}
+        if self.curriculum is not None:
+            pair, index = self.curriculum.propose(curriculum, jax.random.fold_in(k_random, 1))
+            env_state = jax.vmap(self.env.step)(state.env_state, action, pair)
+            curriculum, pool = self.curriculum.update(curriculum, pair, index, env_state)
+            counts = {k: v for k, v in pool.items() if k.startswith("count/")}
+            metrics = {k: v for k, v in pool.items() if k not in counts}
+            pool = counts
+        else:
+            env_state = jax.vmap(self.env.step)(state.env_state, action)
         next_obs, done = env_state.info["last_obs"], env_state.done
         terminal = done * (1.0 - env_state.info["truncation"])
 
-        intrinsic, metrics = state.intrinsic, {}
+        intrinsic = state.intrinsic
         bonus = weighted = jp.zeros(self.num_envs)
         if self.intrinsic is not None:
             learning = state.env_steps >= ac.learning_starts
-            bonus, intrinsic, metrics = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, h.intrinsic, learning)
+            bonus, intrinsic, more = self.intrinsic.collect(intrinsic, obs, action, next_obs, done, env_state.reward, h.intrinsic, learning)
             # no bonus before learning starts: the modules are untrained, and the normalisers
             # start with learning (intrinsic.py)
             bonus = jp.where(learning, bonus, 0.0)
+            metrics = {**metrics, **more}
             weight = self.intrinsic_weight(h, state.env_steps, intrinsic)
             weighted = weight * bonus
             metrics["intrinsic/weight"] = weight
@@ -324,6 +341,8 @@ class OffPolicyAgent:
                     # after an episode's end, the next one's first input (with a history, its first observation in every slot)
                     extra["continued_obs"] = self.memory.observe(state.learner, self.memory.after_step(memory, action, done), env_state.obs)[1]
             next_input = self.memory.next_input(memory, next_obs)
+            if self.teacher is not None:  # the teacher's label of the state the agent acted in (DAgger: the learner's own states)
+                extra["teacher_action"] = jax.vmap(self.teacher.act)(state.env_state.pipeline_state)
             single = Transition(actor_obs, action, env_state.reward, bonus, next_input, terminal, discount, next_input, **extra)
             push = lambda w, x: jp.concatenate([w[1:], x[None]], axis=0)
             window = jax.tree.map(push, state.window, single)
@@ -341,7 +360,7 @@ class OffPolicyAgent:
         )
         metrics = {
             **collectives.mean(metrics, self.axis_name),
-            **collectives.total(episode, self.axis_name),
+            **collectives.total({**episode, **pool}, self.axis_name),
             **update_metrics,
             **act_metrics,
         }
@@ -358,6 +377,7 @@ class OffPolicyAgent:
             episode_intrinsic=episode_intrinsic,
             exploration=self.learner.next_exploration(state.exploration, done, jax.random.fold_in(k_noise, 1)),
             memory=self.memory.after_step(memory, action, done),
+            curriculum=curriculum,
         )
         return new_state, metrics
 
@@ -380,7 +400,8 @@ class OffPolicyAgent:
                 learner, metrics = self.learner.update(learner, fold(batch, h.discount, self.ac.n_step, self.ac.burn_in), key, h, weight)
                 modules = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), (batch.obs, batch.action, batch.next_obs))
             else:
-                learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, h, weight)
+                taught = {} if self.teacher is None else {"teacher_weight": self.teacher_weight(env_steps)}
+                learner, metrics = self.learner.update(learner, self.critic_batch(batch, intrinsic, h, weight), key, h, weight, **taught)
                 modules = (self.single(batch.obs), batch.action, self.single(batch.step_obs))
             if self.intrinsic is not None:
                 intrinsic, more = self.intrinsic.update(intrinsic, *modules, h.intrinsic)
@@ -393,6 +414,11 @@ class OffPolicyAgent:
         metrics["count/updates"] = jp.asarray(updates, jp.float32)
         metrics["count/update_iterations"] = jp.ones(())
         return learner, intrinsic, metrics
+
+    def teacher_weight(self, env_steps: jp.ndarray) -> jp.ndarray:
+        """The teacher term's weight: privileged.teacher, decaying linearly to 0 over privileged.teacher_steps env steps."""
+        p = self.config.privileged
+        return linear_schedule(jp.float32(p.teacher), jp.float32(0.0), env_steps, p.teacher_steps)
 
     def critic_batch(self, batch: Transition, intrinsic, h, weight) -> Transition:
         """The batch as the critic learns from it: the bonus folded into the reward with its

@@ -30,6 +30,7 @@ class Transition(NamedTuple):
     step_intrinsic: jp.ndarray | None = None
     step_terminal: jp.ndarray | None = None
     continued_obs: jp.ndarray | None = None  # for non-episodic bonuses only
+    teacher_action: jp.ndarray | None = None  # the teacher's action at `obs` (privileged.teacher only; agents/privileged.py)
 
 
 def make_buffer(capacity: int, sample_size: int, min_size: int):
@@ -37,12 +38,13 @@ def make_buffer(capacity: int, sample_size: int, min_size: int):
     return flashbax.make_item_buffer(max_length=capacity, min_length=min_size, sample_batch_size=sample_size, add_batches=True)
 
 
-def example_transition(obs_size: int, action_size: int, step_fields: bool = False, continued: bool = False) -> Transition:
+def example_transition(obs_size: int, action_size: int, step_fields: bool = False, continued: bool = False, teacher: bool = False) -> Transition:
     """A zero transition of the stored structure: with `step_fields` the one-step bonus and
-    terminal, with `continued` the continued observation too."""
-    zero, obs = jp.zeros(()), jp.zeros(obs_size)
+    terminal, with `continued` the continued observation too, with `teacher` the teacher's action."""
+    zero, obs, action = jp.zeros(()), jp.zeros(obs_size), jp.zeros(action_size)
     extra = dict(step_intrinsic=zero, step_terminal=zero) if step_fields else {}
-    return Transition(obs, jp.zeros(action_size), zero, zero, obs, zero, zero, obs, **extra, continued_obs=obs if continued else None)
+    return Transition(obs, action, zero, zero, obs, zero, zero, obs, **extra, continued_obs=obs if continued else None,
+                      teacher_action=action if teacher else None)
 
 
 def n_step(window: Transition, done: jp.ndarray, discount) -> Transition:
@@ -64,6 +66,7 @@ def n_step(window: Transition, done: jp.ndarray, discount) -> Transition:
         step_intrinsic=None if window.step_intrinsic is None else window.step_intrinsic[0],
         step_terminal=None if window.step_terminal is None else window.step_terminal[0],
         continued_obs=None if window.continued_obs is None else window.continued_obs[0],
+        teacher_action=None if window.teacher_action is None else window.teacher_action[0],
     )
 
 

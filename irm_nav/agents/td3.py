@@ -171,12 +171,14 @@ class TD3Learner:
         noisy = jp.clip(action + sigma * jax.random.normal(key, action.shape), -1.0, 1.0)
         return noisy, {"explore/sigma": jp.mean(sigma)}
 
-    def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper, intrinsic_weight=None):
+    def update(self, state: LearnerState, batch: Transition, key: jax.Array, hyper, intrinsic_weight=None, teacher_weight=None):
         """One critic step on `batch`, whose `reward` is what the (external) value learns;
         every `policy_delay`-th call also an actor step, every `target_every`-th call a
         Polyak step of the targets. With the intrinsic head, `batch.step_intrinsic`,
         `step_terminal` and the bootstrap observation (`continued_obs`, else `step_obs`)
-        give its one-step targets, discounted by `intrinsic.gamma`."""
+        give its one-step targets, discounted by `intrinsic.gamma`. With `teacher_weight` (and
+        `batch.teacher_action`) the actor's loss is TD3+BC's toward the teacher's actions
+        (losses.taught_actor_loss)."""
         intrinsic_gamma = hyper.intrinsic.gamma
         hyper = hyper.agent
         smoothing = hyper.policy_noise if self.c.target_smoothing else jp.zeros_like(hyper.policy_noise)
@@ -212,13 +214,18 @@ class TD3Learner:
         critic_updates = state.critic_updates + 1
 
         def actor_step(_):
-            actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor_apply, critic, self.critic_apply, batch.obs, weight, self.support)
+            if teacher_weight is None:
+                actor_loss, grads = jax.value_and_grad(losses.actor_loss)(state.actor, self.actor_apply, critic, self.critic_apply, batch.obs, weight, self.support)
+                imitation = jp.zeros(())
+            else:
+                (actor_loss, imitation), grads = jax.value_and_grad(losses.taught_actor_loss, has_aux=True)(
+                    state.actor, self.actor_apply, critic, self.critic_apply, batch.obs, batch.teacher_action, teacher_weight, weight, self.support)
             grads = collectives.mean(grads, self.axis_name)
             updates, actor_opt = adam(hyper.actor_lr).update(grads, state.actor_opt)
-            return optax.apply_updates(state.actor, updates), actor_opt, actor_loss
+            return optax.apply_updates(state.actor, updates), actor_opt, actor_loss, imitation
 
         delayed = critic_updates % self.c.policy_delay == 0
-        actor, actor_opt, actor_loss = jax.lax.cond(delayed, actor_step, lambda _: (state.actor, state.actor_opt, jp.zeros(())), None)
+        actor, actor_opt, actor_loss, imitation = jax.lax.cond(delayed, actor_step, lambda _: (state.actor, state.actor_opt, jp.zeros(()), jp.zeros(())), None)
         target_actor, target_critic = jax.lax.cond(
             critic_updates % self.c.target_every == 0,
             lambda _: (losses.polyak(state.target_actor, actor, hyper.tau), losses.polyak(state.target_critic, critic, hyper.tau)),
@@ -239,6 +246,9 @@ class TD3Learner:
         }
         if self.intrinsic_head:
             metrics.update({"q/intrinsic": jp.mean(q[0][..., 1]), "q/intrinsic_target": jp.mean(y[..., 1])})
+        if teacher_weight is not None:
+            # one update in policy_delay steps the actor: scaled so that the mean over a call's updates is the actor steps' mean
+            metrics.update({"teacher/imitation": imitation * self.c.policy_delay, "teacher/weight": teacher_weight})
         return new_state, metrics
 
 

@@ -80,6 +80,8 @@ def path_xy(paths: jp.ndarray, time: jp.ndarray) -> jp.ndarray:
 class DynamicObstacles(NavEnv):
     """Mocap bodies named obstacle* move on paths drawn at every reset."""
 
+    has_map = False  # the obstacles move during episodes
+
     def __init__(self, config: DynamicObstaclesConfig):
         super().__init__(config)
         self._mocap, self._reach = mocap_obstacles(self.mj_model, "obstacle")

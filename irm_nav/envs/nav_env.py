@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import jax
 import mujoco
@@ -44,6 +44,18 @@ from irm_nav.typed_config import ConfigError, require, require_range
 
 # Episode outcomes, as stored in state.info["outcome"].
 RUNNING, GOAL, COLLISION, TIMEOUT = 0, 1, 2, 3
+
+
+class Pair(NamedTuple):
+    """A start/goal pair an episode can be told to take (`NavEnv.reset`): start (x, y), goal
+    (x, y), the wall layout, and whether to take it (False: the episode's own draw)."""
+
+    start: jax.Array
+    goal: jax.Array
+    layout: jax.Array
+    use: jax.Array
+
+
 # userdata slots (see module docstring); scenes add theirs from NUSERDATA on.
 _ODOMETER, _V_PREV, _W_PREV, _V_SET, _W_SET, _LAYOUT, _FRICTION, _MASS = range(NUSERDATA)
 # A contact's friction is the larger of its two geoms' (the caster's priority keeps it
@@ -182,6 +194,7 @@ class NavEnv(Env):
     """A Brax environment (functional reset / step over explicit state) for lidar navigation."""
 
     num_layouts = 1  # wall layouts an episode can draw (procedural_maze: many)
+    has_map = True  # `static_clearance` of an episode's layout holds every obstacle it meets (False for scenes whose obstacles move)
 
     def __init__(self, config: NavConfig):
         config.check()
@@ -242,10 +255,16 @@ class NavEnv(Env):
     def backend(self) -> str:
         return "mjx"
 
-    def reset(self, rng: jax.Array) -> State:
+    def reset(self, rng: jax.Array, pair: Pair | None = None) -> State:
+        """A new episode drawn with `rng`; where `pair` is given and its `use` is set, the
+        episode takes that pair's start, goal and layout instead of its draw (the training
+        curriculum's pool, irm_nav/agents/curriculum.py); its heading and the rest stay drawn."""
         k_pose, k_yaw, k_movable, k_obs, k_next = jax.random.split(rng, 5)
         layout, k_pose = self.draw_layout(k_pose)
         start, goal = self.sample_start_goal(k_pose, layout)
+        if pair is not None:
+            start, goal = jp.where(pair.use, pair.start, start), jp.where(pair.use, pair.goal, goal)
+            layout = jp.where(pair.use, pair.layout, layout).astype(jp.int32)
         yaw = jax.random.uniform(k_yaw, (), minval=-jp.pi, maxval=jp.pi)
         return self._begin(start, yaw, goal, layout, k_movable, k_obs, k_next)
 

@@ -14,6 +14,8 @@ class RandomBoxes(NavEnv):
     """Every mocap body named box* is placed at a random free spot with a random yaw, at least
     `box_clearance` from the start and the goal and clear of the static walls."""
 
+    has_map = False  # the boxes move between episodes: the walls alone are no map of an episode
+
     def __init__(self, config: NavConfig):
         super().__init__(config)
         self._box_mocap, self._box_reach = mocap_obstacles(self.mj_model, "box")

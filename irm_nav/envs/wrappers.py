@@ -52,7 +52,9 @@ class AutoReset(Wrapper):
             state.info["episode"] = jp.int32(0)
         return state
 
-    def step(self, state: State, action: jax.Array) -> State:
+    def step(self, state: State, action: jax.Array, pair=None) -> State:
+        """One step; `pair` (a `nav_env.Pair`, optional) is the pair the next episode takes
+        where the episode ends and its `use` is set (the training curriculum's)."""
         state = self.env.step(state, action)
         done = state.done > 0
         extra = {}
@@ -62,7 +64,7 @@ class AutoReset(Wrapper):
             extra["episode"] = episode
         else:
             rng, k_reset = jax.random.split(state.info["rng"])
-        fresh = self.env.reset(k_reset)
+        fresh = self.env.reset(k_reset) if pair is None else self.env.reset(k_reset, pair)
         pick = lambda new, old: jp.where(done, new, old)
         info = {**state.info, **extra, "rng": jp.where(done, fresh.info["rng"], rng), "last_obs": state.obs}
         return state.replace(

@@ -85,6 +85,10 @@ class FreeSpaceGrid:
     def cell_centre(self, index: np.ndarray) -> np.ndarray:
         return self.lo + (np.asarray(index) + 0.5) * self.resolution
 
+    def free(self, layout: int = 0) -> np.ndarray:
+        """(H, W) bool: the cells of `layout` that keep the clearance."""
+        return self._layout(layout)[0]
+
     def _layout(self, layout: int):
         """(free cells, move graph) of a layout, built once."""
         if layout not in self._layouts:

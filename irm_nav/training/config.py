@@ -26,7 +26,10 @@ import jax
 
 from irm_nav import agents, envs
 from irm_nav.agents.api import AgentConfig
+from irm_nav.agents.curriculum import CurriculumConfig
 from irm_nav.agents.intrinsic import IntrinsicConfig
+from irm_nav.agents.off_policy import OffPolicyConfig
+from irm_nav.agents.privileged import PrivilegedConfig
 from irm_nav.agents.td3 import TD3Config
 from irm_nav.typed_config import ConfigError, Traced, from_dict, group, hyper, replace_checked, require, to_dict
 
@@ -80,6 +83,8 @@ class TrainConfig:
     agent: AgentConfig = TD3Config()  # the algorithm's own fields (the class its registry entry names)
     intrinsic: IntrinsicConfig = IntrinsicConfig(modules=("icm", "rem"))  # the bonus of the off-policy agents
     eval: EvalConfig = EvalConfig()  # the held-out test
+    curriculum: CurriculumConfig = CurriculumConfig()  # training pairs by learnability (off-policy agents; irm_nav/agents/curriculum.py)
+    privileged: PrivilegedConfig = PrivilegedConfig()  # the map in training only: geodesic shaping (irm_nav/agents/privileged.py)
     env: envs.NavConfig = dataclasses.field(default_factory=_training_env)  # the scene's own fields
 
     def check(self) -> None:
@@ -119,6 +124,14 @@ class TrainConfig:
             require(not (self.intrinsic.modules and self.intrinsic.value == "separate"),
                     "agent.recurrent and intrinsic.value=separate do not combine (the intrinsic head learns from n-step transitions); use intrinsic.value=shared")
             require(getattr(self.agent, "critic_atoms", 0) == 0, "agent.recurrent and agent.critic_atoms > 0 (a distributional critic) do not combine; choose one")
+        if self.curriculum.pool:
+            require(isinstance(self.agent, OffPolicyConfig), f"curriculum.pool needs an off-policy algorithm (the pool lives in its replay step); {self.algo} is not one")
+            require(self.curriculum.pool >= self.num_envs // self.devices,
+                    f"curriculum.pool ({self.curriculum.pool}) must be >= the environments of a device ({self.num_envs // self.devices}): each step may add one pair per environment")
+        if self.privileged.teacher:
+            require(isinstance(self.agent, TD3Config) and self.agent.recurrent == "none",
+                    f"privileged.teacher takes the memoryless TD3 learner (td3, ddpg, icm_td3, irm_td3; agent.history allowed), not {self.algo}"
+                    + (" with agent.recurrent" if isinstance(self.agent, TD3Config) else ""))
         minibatches = getattr(self.agent, "minibatches", None)
         require(
             minibatches is None or (self.num_envs // self.devices) % minibatches == 0,

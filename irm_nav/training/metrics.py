@@ -48,6 +48,9 @@ def summarize_call(metrics: dict) -> dict:
         **{f"reward/{k.removeprefix('sum/reward_')}": v / steps for k, v in m.items()
            if k.startswith("sum/reward_") and k not in ("sum/reward_external", "sum/reward_external_abs", "sum/reward_intrinsic", "sum/reward_intrinsic_abs")},
     }
+    if "count/curriculum_episodes" in m:  # the curriculum's replayed pairs (irm_nav/agents/curriculum.py)
+        out["curriculum/episodes"] = m["count/curriculum_episodes"]
+        out["curriculum/episode_success_rate"] = m["count/curriculum_goals"] / max(m["count/curriculum_episodes"], 1.0)
     out.update({k.removeprefix("update/"): v for k, v in m.items() if k.startswith("update/")})
     out.update({k: v for k, v in m.items() if not k.startswith(("count/", "sum/", "update/"))})
     return out

@@ -46,38 +46,43 @@ def cost_to_go(env, test_set: TestSet, config: PlannerConfig = PlannerConfig()) 
     return grid, grid.cost_to_go(test_set.goal, test_set.layout)
 
 
+def steer(pos, yaw, goal, field, lo, res: float, config: PlannerConfig, env_config) -> jp.ndarray:
+    """The action in [-1, 1]^2 that follows `field` (H, W), a cost-to-go grid of cells `res`
+    from corner `lo`, from the pose (pos, yaw) toward `goal` (the module docstring's tracker)."""
+    shape = np.array(field.shape)
+    neighbours = jp.asarray(_NEIGHBOURS)
+    cfg = env_config
+    cell = jp.clip(jp.floor((pos - lo) / res).astype(jp.int32), 0, shape - 1)
+
+    def descend(cell, _):
+        around = jp.clip(cell + neighbours, 0, shape - 1)
+        values = field[around[:, 0], around[:, 1]]
+        best = jp.argmin(values)
+        # the robot's own cell may be occupied (inf) near a wall: any finite neighbour is better
+        better = values[best] < field[cell[0], cell[1]]
+        return jp.where(better, around[best], cell), None
+
+    cell, _ = jax.lax.scan(descend, cell, None, length=config.lookahead)
+    target = lo + (cell.astype(jp.float32) + 0.5) * res
+    target = jp.where(jp.linalg.norm(goal - pos) < config.goal_lookahead, goal, target)
+    to_target = target - pos
+    error = jp.arctan2(jp.sin(jp.arctan2(to_target[1], to_target[0]) - yaw), jp.cos(jp.arctan2(to_target[1], to_target[0]) - yaw))
+    w = jp.clip(config.turn_gain * error, -cfg.w_max, cfg.w_max)
+    v = cfg.v_max * jp.square(jp.maximum(jp.cos(error), 0.0))
+    return jp.stack([2.0 * v / cfg.v_max - 1.0, w / cfg.w_max])
+
+
 def make_planner(env, test_set: TestSet, config: PlannerConfig = PlannerConfig()) -> tuple[StatePolicy, jp.ndarray]:
     """(policy, context): the context is the test episodes' cost-to-go fields, the policy
     reads the robot's pose and its episode's field."""
     grid, fields = cost_to_go(env, test_set, config)
-    lo, res, shape = jp.asarray(grid.lo, jp.float32), grid.resolution, np.array(grid.shape)
-    neighbours = jp.asarray(_NEIGHBOURS)
-    cfg = env.config
-
-    def one(pos, yaw, goal, field):
-        cell = jp.clip(jp.floor((pos - lo) / res).astype(jp.int32), 0, shape - 1)
-
-        def descend(cell, _):
-            around = jp.clip(cell + neighbours, 0, shape - 1)
-            values = field[around[:, 0], around[:, 1]]
-            best = jp.argmin(values)
-            # the robot's own cell may be occupied (inf) near a wall: any finite neighbour is better
-            better = values[best] < field[cell[0], cell[1]]
-            return jp.where(better, around[best], cell), None
-
-        cell, _ = jax.lax.scan(descend, cell, None, length=config.lookahead)
-        target = lo + (cell.astype(jp.float32) + 0.5) * res
-        target = jp.where(jp.linalg.norm(goal - pos) < config.goal_lookahead, goal, target)
-        to_target = target - pos
-        error = jp.arctan2(jp.sin(jp.arctan2(to_target[1], to_target[0]) - yaw), jp.cos(jp.arctan2(to_target[1], to_target[0]) - yaw))
-        w = jp.clip(config.turn_gain * error, -cfg.w_max, cfg.w_max)
-        v = cfg.v_max * jp.square(jp.maximum(jp.cos(error), 0.0))
-        return jp.stack([2.0 * v / cfg.v_max - 1.0, w / cfg.w_max])
+    lo = jp.asarray(grid.lo, jp.float32)
 
     def act(states, fields, key):
         del key
         data = states.pipeline_state
         pos, yaw = jax.vmap(env.base_pose)(data)
+        one = lambda p, y, g, f: steer(p, y, g, f, lo, grid.resolution, config, env.config)
         return jax.vmap(one)(pos, yaw, jax.vmap(env.goal_position)(data), fields)
 
     return StatePolicy(act), jp.asarray(np.where(np.isfinite(fields), fields, 1e9), jp.float32)
