@@ -4,6 +4,7 @@
     python -m experiments.analyze power [STUDY=docs/data/results/study] [DELTA=0.05]
     python -m experiments.analyze choose SWEEP=docs/data/results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
     python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [OUT=<SWEEP>]
+    python -m experiments.analyze screen SWEEP=docs/data/results/study/levers [PAIR_WITH=td3] [OUT=<SWEEP>]
 
 family   the pre-registered family of primary comparisons (irm_nav/evaluation/family.py) on
          the test pairs of the sweeps dense, sparse and trap: Holm-corrected, TOST, exact
@@ -17,6 +18,8 @@ choose   a choice, read from the validation pairs only: the cells of SWEEP ranke
 reread   an exploratory reading of a finished sweep's test pairs: every learner's paired test
          against the PAIR_WITH cell on SR and detour timeouts, Holm-corrected as one family,
          with the TOST of the pre-registered margins; writes reread.json and reread.md
+screen   reread's tests on the validation pairs of a sweep that makes a choice (SETS=validation);
+         writes screen.json and screen.md
 """
 
 from __future__ import annotations
@@ -31,15 +34,16 @@ from irm_nav import cli, records
 from irm_nav.evaluation import family, stats
 from irm_nav.typed_config import ConfigError, coerce
 
+MODES = ("family", "power", "choose", "reread", "screen")
 COMMAND = cli.Command(
-    usage="python -m experiments.analyze family|power|choose|reread [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
+    usage="python -m experiments.analyze family|power|choose|reread|screen [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
     doc=__doc__,
     options={"STUDY": cli.Option("the study's folder of sweeps (default docs/data/results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
              "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
              "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family and reread write"),
              "PAIR_WITH": cli.Option("reread: the reference, a cell id or a method (its cell without fields; default td3)")},
     flags={"--family": "the pre-registered family", "--power": "the pilot's power analysis", "--choose": "a choice on validation pairs",
-           "--reread": "a sweep's paired tests, Holm-corrected (exploratory)"},
+           "--reread": "a sweep's paired tests, Holm-corrected (exploratory)", "--screen": "reread's tests on the validation pairs (a choice)"},
 )
 
 
@@ -101,7 +105,7 @@ def power(study: Path, delta: float) -> dict:
     return out
 
 
-def reread(folder: Path, pair_with: str = "td3") -> dict:
+def reread(folder: Path, pair_with: str = "td3", pairs: str = "test") -> dict:
     """Every learner cell of a sweep against the `pair_with` cell (a cell's id, or a method:
     its cell without fields), on the test pairs, by `family.reread` (one Holm family)."""
     cells = [c for c in cells_of(folder) if not c.get("reference_policy")]
@@ -109,12 +113,12 @@ def reread(folder: Path, pair_with: str = "td3") -> dict:
     if len(references) != 1:
         raise ConfigError(f"PAIR_WITH={pair_with!r} names {len(references)} cells of {folder}; choose one of: "
                           f"{', '.join(sorted(c['id'] for c in cells))}")
-    return family.reread(cells, references[0])
+    return family.reread(cells, references[0], pairs=pairs)
 
 
 def main(argv: list[str]):
     def analyze(parsed: cli.Parsed):
-        which = [f for f in ("family", "power", "choose", "reread") if f"--{f}" in parsed.flags]
+        which = [f for f in MODES if f"--{f}" in parsed.flags]
         o = parsed.options
         study = Path(o.get("STUDY", "docs/data/results/study"))
         if which == ["family"]:
@@ -139,20 +143,20 @@ def main(argv: list[str]):
             for cell, value, n in rows:
                 print(f"  {value:.4f}  ({n} seeds)  {cell}")
             return rows
-        if which == ["reread"]:
+        if which in (["reread"], ["screen"]):
             if "SWEEP" not in o:
-                raise ConfigError("reread needs SWEEP=<a sweep folder>")
+                raise ConfigError(f"{which[0]} needs SWEEP=<a sweep folder>")
             sweep = Path(o["SWEEP"])
-            result = reread(sweep, o.get("PAIR_WITH", "td3"))
+            result = reread(sweep, o.get("PAIR_WITH", "td3"), "test" if which == ["reread"] else "validation")
             folder = Path(o.get("OUT", sweep))
-            records.write_json(folder / "reread.json", {**result, "versions": records.versions()})
+            records.write_json(folder / f"{which[0]}.json", {**result, "versions": records.versions()})
             text = family.markdown(result)
-            records.write_text(folder / "reread.md", text)
+            records.write_text(folder / f"{which[0]}.md", text)
             print(text)
             return result
-        raise ConfigError("give one of: family, power, choose, reread")
+        raise ConfigError(f"give one of: {', '.join(MODES)}")
 
-    argv = [f"--{a}" if a in ("family", "power", "choose", "reread") else a for a in argv]
+    argv = [f"--{a}" if a in MODES else a for a in argv]
     return cli.run(COMMAND, argv, analyze)
 
 

@@ -18,8 +18,9 @@
 #       trap      the primary family on the trap probe (sparse), the reference rows
 #       reference the reference policies on every scene (and procedural_maze's held-out mazes)
 #     past the paper (docs/DETOUR.md; validation pairs):
-#       levers    td3 alone and with each detour lever (history 4, curriculum, privileged shaping,
-#                 curriculum + shaping), static_maze dense, equal env steps and gradient steps
+#       levers    a screen: td3 alone and with each detour lever (history 4, curriculum, privileged
+#                 shaping, the planner as a teacher over the first half, the three training levers
+#                 together), static_maze dense, equal env steps and gradient steps
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
 #   OUT=folder (default docs/data/results/study), BUDGET_S=s (start no program after s seconds; rerun the
 #   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
@@ -62,8 +63,9 @@ case $part in
   trap)
     sweep NAME=trap STEPS=100000 SEEDS=${2:-28} SCENES=trap_probe REWARDS=sparse METHODS="$arms,planner,dwa,random" PAIR_WITH=td3 ;;
   levers)
-    l="td3,td3:agent.history=4,td3:curriculum.pool=256,td3:privileged.shaping=1,td3:curriculum.pool=256;privileged.shaping=1"
-    sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-5} REWARDS=dense METHODS="$l" PAIR_WITH=td3 TRACE=0 ;;
+    t="privileged.teacher=1;privileged.teacher_steps=120000"
+    l="td3,td3:agent.history=4,td3:curriculum.pool=256,td3:privileged.shaping=1,td3:$t,td3:$t;privileged.shaping=1;curriculum.pool=256"
+    sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$l" PAIR_WITH=td3 TRACE=0 ;;
   reference)
     sweep NAME=reference METHODS=planner,dwa,random REWARDS=dense SEEDS=5 SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze,trap_probe \
       EVAL_SCENES=procedural_maze:test ;;

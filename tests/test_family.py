@@ -84,3 +84,24 @@ def test_reread_holds_every_learner_of_the_setting_against_the_reference_in_one_
     assert row["verdict"] == "differs"
     with pytest.raises(SystemExit):
         analyze.main(["reread", f"SWEEP={tmp_path}", "PAIR_WITH=sac"])
+
+
+def test_a_screen_reads_the_validation_pairs_and_never_the_test_pairs(tmp_path):
+    import json
+
+    from experiments import analyze
+
+    cells = [c for c in study(gap=0.10) if (c["scene"], c["reward_mode"]) == ("static_maze", "dense")][:3]
+    for c in cells:  # a validation-only sweep's cells (SETS=validation) hold their validation figures as per_seed
+        c["pair_set"] = "validation"
+    (tmp_path / "cells").mkdir()
+    for c in cells:
+        (tmp_path / "cells" / f"{c['id']}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+    result = analyze.main(["screen", f"SWEEP={tmp_path}"])
+    assert result["pairs"] == "validation" and result["family_size"] == 4 and (tmp_path / "screen.md").is_file()
+    assert "validation pairs" in (tmp_path / "screen.md").read_text()
+    td3, irm = (family.seed_values(c, "success_rate", "validation") for c in (cells[0], cells[2]))
+    row = [r for r in result["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]
+    assert row["p"] == pytest.approx(stats.paired_t(list(irm.values()), list(td3.values())).p)
+    with pytest.raises(ValueError, match="holds validation figures; the analysis reads the test pairs"):
+        analyze.main(["reread", f"SWEEP={tmp_path}"])

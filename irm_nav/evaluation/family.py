@@ -43,12 +43,18 @@ COMPARISONS = (("irm_td3", "td3"), ("icm_td3", "td3"), ("irm_td3", "icm_td3"))
 PRIMARY = tuple((a, b, outcome) for outcome in OUTCOMES for a, b in COMPARISONS)
 
 
-def seed_values(cell: dict, figure: str) -> dict[int, float]:
-    """seed -> the figure on the cell's test pairs."""
-    if cell.get("pair_set", "test") != "test":
+def seed_values(cell: dict, figure: str, pairs: str = "test") -> dict[int, float]:
+    """seed -> the figure on the cell's test pairs (or, for a screen that makes a choice, its validation pairs)."""
+    if pairs == "validation":
+        per_seed = cell["validation"]["per_seed"] if "validation" in cell else cell["per_seed"] if cell.get("pair_set") == "validation" else None
+        if per_seed is None:
+            raise ValueError(f"cell {cell['id']} has no validation figures")
+    elif cell.get("pair_set", "test") != "test":
         raise ValueError(f"cell {cell['id']} holds {cell['pair_set']} figures; the analysis reads the test pairs")
+    else:
+        per_seed = cell["per_seed"]
     out = {}
-    for seed, summary in zip(cell["seeds"], cell["per_seed"]):
+    for seed, summary in zip(cell["seeds"], per_seed):
         if figure == "learned":
             out[seed] = float(summary["success_rate"] >= LEARNED)
         elif figure == "detour_timeouts":
@@ -79,11 +85,12 @@ def analyse(cells: list[dict], alpha: float = ALPHA) -> dict:
             "title": "Pre-registered family"}
 
 
-def reread(cells: list[dict], reference: dict, alpha: float = ALPHA) -> dict:
+def reread(cells: list[dict], reference: dict, alpha: float = ALPHA, pairs: str = "test") -> dict:
     """An exploratory reading of one setting's cells (a finished sweep): every other learner
     of the reference's scene and reward against `reference` on SR and on detour timeouts (the
     trap probe: its seeds that learn), one Holm family over all of them, TOST with the
-    pre-registered margins."""
+    pre-registered margins. pairs="validation": the same tests on the validation pairs, a
+    screen that makes a choice (it never reads the test pairs)."""
     scene, reward_mode = reference["scene"], reference["reward_mode"]
     sr = Outcome("SR", scene, reward_mode, "success_rate", 0.05, "paired_t")
     second = (Outcome("trap seeds that learn", scene, reward_mode, "learned", None, "mcnemar") if scene == "trap_probe"
@@ -91,13 +98,13 @@ def reread(cells: list[dict], reference: dict, alpha: float = ALPHA) -> dict:
     outcomes = (sr, second)
     others = [c for c in cells if c is not reference and not c.get("reference_policy")
               and (c["scene"], c["reward_mode"]) == (reference["scene"], reference["reward_mode"])]
-    rows = [_test(c, reference, o, f"{c['id']} - {reference['id']}", alpha) for o in outcomes for c in others]
-    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha),
-            "title": "Exploratory reading"}
+    rows = [_test(c, reference, o, f"{c['id']} - {reference['id']}", alpha, pairs) for o in outcomes for c in others]
+    title = "Exploratory reading" if pairs == "test" else "Screen on the validation pairs (a choice; exploratory)"
+    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha), "title": title, "pairs": pairs}
 
 
-def _test(cell_a: dict, cell_b: dict, outcome: Outcome, comparison: str, alpha: float) -> dict:
-    x, y = seed_values(cell_a, outcome.figure), seed_values(cell_b, outcome.figure)
+def _test(cell_a: dict, cell_b: dict, outcome: Outcome, comparison: str, alpha: float, pairs: str = "test") -> dict:
+    x, y = seed_values(cell_a, outcome.figure, pairs), seed_values(cell_b, outcome.figure, pairs)
     seeds = sorted(set(x) & set(y))
     xa, ya = np.array([x[s] for s in seeds]), np.array([y[s] for s in seeds])
     row = {"comparison": comparison, "outcome": outcome.name, "seeds": len(seeds), "mean_a": float(np.mean(xa)), "mean_b": float(np.mean(ya))}
@@ -133,7 +140,7 @@ def _margin_text(row: dict) -> str:
 def markdown(result: dict) -> str:
     """The family as a table: estimate [95 % interval], raw and Holm p, TOST, verdict."""
     lines = [f"{result.get('title', 'Pre-registered family')}: {result['family_size']} tests, Holm-corrected at alpha {result['alpha']} (differences) and, "
-             f"separately, for the equivalence tests (TOST); test pairs; a trap-probe seed has learned at test SR >= {100 * result['learned_threshold']:.0f} %.", "",
+             f"separately, for the equivalence tests (TOST); {result.get('pairs', 'test')} pairs; a trap-probe seed has learned at test SR >= {100 * result['learned_threshold']:.0f} %.", "",
              "| comparison | outcome | seeds | A | B | A - B [95 % CI] | p | p (Holm) | TOST p (Holm) | verdict |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["tests"]:
