@@ -49,6 +49,7 @@ from irm_nav.agents import collectives, privileged
 from irm_nav.agents.api import AgentConfig
 from irm_nav.agents.common import episode_metrics, filled, linear_schedule
 from irm_nav.agents.curriculum import Curriculum
+from irm_nav.agents.hindsight import Hindsight, Record
 from irm_nav.agents.intrinsic import Intrinsic, IntrinsicState
 from irm_nav.agents.memory import History, NoMemory
 from irm_nav.agents.recurrent import fold
@@ -77,6 +78,7 @@ class OffPolicyConfig(AgentConfig):
     sequence: int = 24  # recurrent: steps per replayed sequence
     burn_in: int = 6  # recurrent: first steps of each sequence that only refresh the stored hidden states
     gru_size: int = 64  # recurrent: hidden units of each GRU core
+    hindsight: int = 0  # H > 0: each step also stores a copy of the step H - 1 back relabelled with a goal reached later (HER; agents/hindsight.py)
 
     PRESETS = {
         # under 10 minutes on a 2-core CPU: many cheap updates (one per 4 env steps); docs/TRAINING.md
@@ -95,6 +97,11 @@ class OffPolicyConfig(AgentConfig):
             require(0 < getattr(self, name) < math.inf, f"{name} must be > 0, got {getattr(self, name)}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
         require(self.history >= 1, f"history must be >= 1 (1: the observation alone), got {self.history}")
+        if self.hindsight:
+            require(self.hindsight >= 2, f"hindsight must be 0 (off) or >= 2 (the window of steps a later goal comes from), got {self.hindsight}")
+            require(self.n_step == 1 and self.history == 1 and self.recurrent == "none",
+                    f"hindsight relabels one-step transitions of the plain observation: it needs n_step=1, history=1 and recurrent=none "
+                    f"(got n_step={self.n_step}, history={self.history}, recurrent={self.recurrent})")
         if self.recurrent != "none":
             require(self.history == 1, f"history ({self.history}) and recurrent={self.recurrent} are two memories; choose one (history=1 or recurrent=none)")
             require(self.gru_size >= 1, f"gru_size must be >= 1, got {self.gru_size}")
@@ -150,6 +157,7 @@ class OffPolicyState:
     exploration: jp.ndarray  # (N,) each environment's exploration parameter (the learner's)
     memory: Any = None  # what acting carries between steps (agents/memory.py): None, the observation history, the recurrent cores' states
     curriculum: Any = None  # the pool of training pairs (agents/curriculum.py), None without one
+    hindsight: Any = None  # the last agent.hindsight steps of each environment, for relabelling (agents/hindsight.py)
 
 
 def add_when(buffer, state, items: Transition, valid) -> object:
@@ -176,6 +184,7 @@ class OffPolicyAgent:
         self.env_steps_per_iteration = ac.env_steps_per_iteration(config.num_envs)  # all devices' environments, one step each
         self.curriculum = Curriculum(config.curriculum, env, self.num_envs) if config.curriculum.pool else None
         self.teacher = privileged.teacher(env, config)
+        self.hindsight = Hindsight(ac.hindsight, env, self.num_envs) if ac.hindsight else None
         obs_size, action_size = env.observation_size, env.action_size
         uses_intrinsic = bool(ic.modules)
         head = uses_intrinsic and ic.value == "separate"
@@ -247,7 +256,13 @@ class OffPolicyAgent:
             exploration=exploration,
             memory=self.memory.init(self.num_envs),
             curriculum=self.curriculum.init(env_state) if self.curriculum else None,
+            hindsight=self._hindsight_window() if self.hindsight else None,
         )
+
+    def _hindsight_window(self):
+        zeros = lambda *shape: jp.zeros((self.num_envs, *shape))
+        example = jax.tree.map(lambda x: jp.zeros((self.num_envs, *x.shape), x.dtype), self._example)
+        return self.hindsight.init(Record(example, zeros(2), zeros(), zeros(2), zeros(), zeros(), zeros(), zeros(), zeros()))
 
     def _first_exploration(self, key):
         """(the key left, the first exploration parameters): a key is split off only for a
@@ -270,6 +285,7 @@ class OffPolicyAgent:
             exploration=True,
             memory=filled(state.memory, True),
             curriculum=filled(state.curriculum, True),
+            hindsight=filled(state.hindsight, True),
         )
         if state.intrinsic is not None:
             local = local.replace(intrinsic=local.intrinsic.replace(icm_return=True, rem_return=True, ext_return=True))
@@ -301,7 +317,7 @@ class OffPolicyAgent:
         uniform = jax.random.uniform(k_random, (self.num_envs, 2), minval=-1.0, maxval=1.0)
         action = jp.where(state.env_steps < ac.learning_starts, uniform, explored)
 
-        curriculum, metrics, pool = state.curriculum, {}, {}
+        curriculum, metrics, pool, hindsight = state.curriculum, {}, {}, state.hindsight
         if self.curriculum is not None:
             pair, index = self.curriculum.propose(curriculum, jax.random.fold_in(k_random, 1))
             env_state = jax.vmap(self.env.step)(state.env_state, action, pair)
@@ -348,6 +364,10 @@ class OffPolicyAgent:
             window = jax.tree.map(push, state.window, single)
             window_done = push(state.window_done, done)
             buffer = add_when(self.buffer, state.buffer, n_step(window, window_done, h.discount), env_steps >= ac.n_step * cfg.num_envs)
+            if self.hindsight is not None:  # and the relabelled copy of the step agent.hindsight - 1 back (full windows only)
+                hindsight = self.hindsight.push(state.hindsight, self.hindsight.record(state.env_state, env_state, single))
+                relabelled = self.hindsight.relabel(hindsight, jax.random.fold_in(k_random, 2))
+                buffer = add_when(self.buffer, buffer, relabelled, env_steps >= ac.hindsight * cfg.num_envs)
             can_sample = self.buffer.can_sample(buffer)
 
         learner, intrinsic, update_metrics = jax.lax.cond(
@@ -378,6 +398,7 @@ class OffPolicyAgent:
             exploration=self.learner.next_exploration(state.exploration, done, jax.random.fold_in(k_noise, 1)),
             memory=self.memory.after_step(memory, action, done),
             curriculum=curriculum,
+            hindsight=hindsight,
         )
         return new_state, metrics
 
