@@ -1,6 +1,9 @@
 """The intrinsic bonus: its scale, schedule, value head, stored or recomputed rewards, the
 action echo, and the share the logs report, against hand computations."""
 
+import json
+from pathlib import Path
+
 import jax
 import numpy as np
 import pytest
@@ -308,9 +311,11 @@ def test_the_share_mode_holds_the_measured_share(point_run):
 
 
 def test_the_bonus_methods_start_at_a_share_and_a_weight_needs_share_zero():
-    assert make_config("test", algo="irm_td3").intrinsic.share == make_config("test", algo="icm_td3").intrinsic.share == 0.1
+    # E1's choice on the validation pairs (docs/data/results/study/choices.json)
+    chosen = json.loads((Path(__file__).parents[1] / "docs/data/results/study/choices.json").read_text())["share"]
+    assert make_config("test", algo="irm_td3").intrinsic.share == make_config("test", algo="icm_td3").intrinsic.share == chosen == 0.03
     agent, config = agent_with(intrinsic=dict(weight=7.0))  # a weight alone does not leave the share mode
     h = config.hyper()
     state = agent.intrinsic.init(jax.random.PRNGKey(0), 4, h.intrinsic)
     state = state.replace(ext_abs_rms=state.ext_abs_rms._replace(mean=jp.float32(2.0)), bonus_abs_rms=state.bonus_abs_rms._replace(mean=jp.float32(1.0)))
-    assert float(agent.intrinsic_weight(h, jp.int32(0), state)) == pytest.approx(0.1 / 0.9 * 2.0, rel=1e-5)
+    assert float(agent.intrinsic_weight(h, jp.int32(0), state)) == pytest.approx(0.03 / 0.97 * 2.0, rel=1e-5)

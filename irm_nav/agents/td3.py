@@ -256,9 +256,10 @@ _agent = functools.partial(OffPolicyAgent, TD3Learner)
 TD3 = Algorithm(_agent, TD3Config, "twin critics, clipped double-Q, target smoothing, the actor every second critic update (Fujimoto et al. 2018)", intrinsic=True)
 DDPG = Algorithm(_agent, TD3Config, "one critic, no target smoothing, the actor and targets after every critic update (Lillicrap et al. 2016)",
                  defaults={"agent.heads": 1, "agent.policy_delay": 1, "agent.target_every": 1, "agent.target_smoothing": False}, intrinsic=True)
-# The bonus methods start at a bonus that holds a tenth of the reward's magnitude
-# (`intrinsic.share`; docs/TRAINING.md, "The intrinsic bonus"): a fixed weight drifts off its
-# scale, and a small one leaves TD3 in effect.
-ICM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the ICM bonus", defaults={"intrinsic.modules": ("icm",), "intrinsic.share": 0.1}, intrinsic=True)
+# The bonus methods hold their bonus at the share of the reward's magnitude the study's E1
+# chose on the validation pairs (`intrinsic.share`; docs/RESULTS.md, "Choices on the
+# validation pairs"): a fixed weight drifts off its scale, and a small one leaves TD3 in effect.
+SHARE = 0.03
+ICM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the ICM bonus", defaults={"intrinsic.modules": ("icm",), "intrinsic.share": SHARE}, intrinsic=True)
 IRM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the IRM bonus (ICM and REM): the paper's method",
-                    defaults={"intrinsic.modules": ("icm", "rem"), "intrinsic.share": 0.1}, intrinsic=True)
+                    defaults={"intrinsic.modules": ("icm", "rem"), "intrinsic.share": SHARE}, intrinsic=True)
