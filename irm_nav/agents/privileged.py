@@ -81,11 +81,6 @@ class GeodesicTable:
         self.table = jp.asarray(np.stack(rows))  # (layouts, goal cell, cell) in m, inf where occupied or cut off
         self.lo, self.resolution, self.shape = jp.asarray(grid.lo, jp.float32), resolution, grid.shape
 
-    def field(self, goal: jp.ndarray, layout) -> jp.ndarray:
-        """(H, W) float32: every cell's cost to go to `goal`'s cell in `layout` (inf: occupied)."""
-        g = jp.clip(jp.floor((goal - self.lo) / self.resolution).astype(jp.int32), 0, jp.array(self.shape) - 1)
-        return self.table[layout, g[0] * self.shape[1] + g[1]].astype(jp.float32).reshape(self.shape)
-
     def distance(self, position: jp.ndarray, goal: jp.ndarray, layout) -> jp.ndarray:
         """The geodesic distance (m) from `position` (2,) to `goal` (2,) in `layout`; the
         straight line where no free cell around the position reaches the goal's."""
