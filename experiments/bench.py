@@ -1,7 +1,7 @@
 """`python -m experiments.bench`: where the time goes, throughput of each part of the
 environment and of training, and compile times (a script, not a test).
 
-    python -m experiments.bench [SECTIONS=physics,lidar,env,train,compile,batch,beams,obstacles,mujoco]
+    python -m experiments.bench [SECTIONS=physics,lidar,env,train,memory,compile,batch,beams,obstacles,mujoco]
                                 [ENV=static_maze] [BATCH=16384] [STEPS=100] [REPEATS=5]
                                 [DYNAMICS=planar,wheeled] [ALGOS=ddpg,td3,icm_td3,irm_td3,a3c]
                                 [BATCHES=1024,...] [BEAMS=20,...] [OBSTACLES=10,...] [OUT=bench]
@@ -12,6 +12,8 @@ Sections (defaults depend on the backend: GPU sizes on a GPU, small ones on a CP
   env        the full env step, planar and wheeled, each lidar, bare and under AutoReset
   train      one training call of each algorithm (the gpu/cpu preset): env-steps/s,
              updates/s, the share of time spent collecting, GPU utilisation (nvidia-smi)
+  memory     td3's training call of the preset memoryless, with a history of 4 observations
+             and with the recurrent (GRU) actor and critics: time and device memory per update
   compile    compile time of the preset's programs (irm_td3's training call, the held-out
              evaluation, the env step with auto-reset), with each lidar_impl, the persistent
              cache off: what the first run of a command waits for
@@ -60,10 +62,13 @@ from irm_nav import agents
 from irm_nav.training.config import make_config
 from irm_nav.training.trainer import device_trainer, env_steps_per_call, make_evaluate
 
-SECTIONS = ("physics", "lidar", "env", "train", "compile", "batch", "beams", "obstacles", "mujoco")
+SECTIONS = ("physics", "lidar", "env", "train", "memory", "compile", "batch", "beams", "obstacles", "mujoco")
 SIZES = {  # per backend: (BATCH, batch sweep, beam sweep, obstacle sweep)
     "gpu": (16384, (1024, 4096, 16384, 65536), (20, 90, 180, 360, 720), (10, 25, 50, 100, 200)),
     "cpu": (256, (64, 256, 1024), (20, 180, 720), (10, 50, 200)),
+}
+MEMORY = {  # the memory section's td3 variants: config fields (the recurrent core at its defaults)
+    "memoryless": {}, "history 4": {"agent.history": 4}, "gru": {"agent.recurrent": "gru"},
 }
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 
@@ -190,12 +195,13 @@ def env_case(name: str, what: str, n: int, steps: int, repeats: int, **overrides
     return row
 
 
-def train_case(algo: str, preset: str, repeats: int) -> dict:
+def train_case(algo: str, preset: str, repeats: int, variant: str = "", **overrides) -> dict:
     """One training call (`iterations_per_call` iterations) of the preset. Updates start after
     a few calls of collecting, so the same compiled program times both phases: the share of
-    time collecting is collect-only call time / full call time."""
+    time collecting is collect-only call time / full call time. `overrides` are config fields
+    (the memory section's variants, named by `variant`)."""
     collect_calls = repeats + 1
-    config = make_config(preset, algo=algo, **{"eval.every_calls": 0})
+    config = make_config(preset, algo=algo, **{"eval.every_calls": 0, **overrides})
     per_call = env_steps_per_call(config)
     collects = hasattr(config.agent, "learning_starts")  # an off-policy agent collects before it updates
     config = replace_checked(config, **({"agent.learning_starts": collect_calls * per_call} if collects else {}))
@@ -221,9 +227,9 @@ def train_case(algo: str, preset: str, repeats: int) -> dict:
     collect_s, full_s = statistics.median(collect[1:]), statistics.median(full)
     updates = float(metrics["count/updates"])
     return {
-        "what": "train", "algo": algo, "preset": preset, "batch": config.num_envs, "batch_size": getattr(config.agent, "batch_size", None),
+        "what": "train", "algo": algo, "variant": variant, "preset": preset, "batch": config.num_envs, "batch_size": getattr(config.agent, "batch_size", None),
         "updates_per_step": getattr(config.agent, "updates_per_step", None), "hidden": list(config.hidden),
-        "env_steps_per_s": per_call / full_s, "updates_per_s": updates / full_s, "median_s": full_s,
+        "env_steps_per_s": per_call / full_s, "updates_per_s": updates / full_s, "median_s": full_s, "ms_per_update": 1e3 * full_s / updates,
         # an on-policy agent (a3c) updates from its first call: it has no collect-only phase
         "collect_only_env_steps_per_s": per_call / collect_s if collects else None,
         "collect_share": collect_s / full_s if collects else None,
@@ -339,6 +345,9 @@ def cases(sections, name: str, sizes, dynamics, steps: int, repeats: int, algos,
     if "train" in sections:
         for algo in algos:
             yield "train", f"train {algo}", lambda algo=algo: train_case(algo, preset, repeats)
+    if "memory" in sections:
+        for variant, fields in MEMORY.items():
+            yield "memory", f"train td3 {variant}", lambda variant=variant, fields=fields: train_case("td3", preset, repeats, variant, **fields)
     if "compile" in sections:
         for program in ("train call", "evaluation", "env step"):
             for impl in ("unrolled", "broadcast"):
@@ -373,15 +382,15 @@ def markdown(rows: list[dict]) -> str:
         )
     train_rows = [r for r in rows if r["what"] == "train"]
     if train_rows:
-        lines += ["", "| algorithm | envs | batch | env-steps/s | updates/s | collect-only env-steps/s | time collecting | GPU util | compile (s) |",
-                  "|" + "---|" * 9]
+        lines += ["", "| algorithm | envs | batch | env-steps/s | updates/s | ms per update | collect-only env-steps/s | time collecting | GPU util | compile (s) | memory (MB) |",
+                  "|" + "---|" * 11]
         for r in train_rows:
             share = "" if r["collect_share"] is None else f"{100 * r['collect_share']:.0f} %"
             collect = "" if r["collect_only_env_steps_per_s"] is None else f"{r['collect_only_env_steps_per_s'] / 1e6:.3f} M"
             util = "" if r["gpu_util_pct"] is None else f"{r['gpu_util_pct']:.0f} %"
             lines.append(
-                f"| {r['algo']} | {r['batch']:,} | {r['batch_size']:,} | {r['env_steps_per_s'] / 1e6:.3f} M | {r['updates_per_s']:.0f} | "
-                f"{collect} | {share} | {util} | {r['compile_s']} |"
+                f"| {r['algo']}{' ' + r['variant'] if r.get('variant') else ''} | {r['batch']:,} | {r['batch_size']:,} | {r['env_steps_per_s'] / 1e6:.3f} M | "
+                f"{r['updates_per_s']:.0f} | {r.get('ms_per_update', float('nan')):.2f} | {collect} | {share} | {util} | {r['compile_s']} | {r.get('memory_mb', '')} |"
             )
     compile_rows = [r for r in rows if r["what"] == "compile"]
     if compile_rows:

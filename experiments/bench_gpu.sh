@@ -6,7 +6,7 @@
 #   BENCH_ARGS="REPEATS=3" experiments/bench_gpu.sh ...   adds options to every piece
 set -u
 out=${1:-bench_gpu}
-pieces=${2:-"planar batch train beams mujoco obstacles wheeled batch65k"}
+pieces=${2:-"planar batch train memory beams mujoco obstacles wheeled batch65k"}
 piece() {
   local limit=$1; shift
   timeout "$limit" "${PYTHON:-python3}" -m experiments.bench OUT="$out" "$@" ${BENCH_ARGS:-} || echo "# piece '$*' ended with status $?"
@@ -21,6 +21,7 @@ for p in $pieces; do
     batch65k) piece 200 SECTIONS=batch BATCHES=65536 ;;
     obstacles) piece 200 SECTIONS=obstacles ;;
     train) piece 420 SECTIONS=train ;;
+    memory) piece 420 SECTIONS=memory ;;  # td3 memoryless, with a history of 4, recurrent
     *) echo "unknown piece $p" >&2; exit 2 ;;
   esac
 done
