@@ -85,7 +85,7 @@ def test_the_trained_actor_sees_the_robots_observation_only():
 def test_shaping_without_a_map_stops_with_one_line(get_env):
     with pytest.raises(ConfigError, match="privileged.shaping needs a map, but scene 'random_boxes' moves its obstacles"):
         GeodesicTable(get_env("random_boxes").env, 0.25)
-    with pytest.raises(ConfigError, match=r"takes \d+ MB > privileged.table_mb=1; choose a coarser resolution"):
+    with pytest.raises(ConfigError, match=r"takes \d+ MB > privileged.table_mb=1; choose a coarser privileged.resolution"):
         GeodesicTable(get_env("empty").env, 0.25, table_mb=1)
     with pytest.raises(ConfigError, match="shaping must be >= 0"):
         make_config("test", algo="td3", **{"privileged.shaping": -1})

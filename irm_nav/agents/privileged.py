@@ -63,6 +63,17 @@ def require_map(env, option: str) -> None:
                           "use a scene whose obstacles stay put (static_maze, trap_probe, procedural_maze, empty)")
 
 
+def require_size(what: str, shape: str, megabytes: float, table_mb: float) -> None:
+    """Stops with one line when a table of the scene's `what` (`shape` in words) would pass privileged.table_mb."""
+    if megabytes > table_mb:
+        raise ConfigError(f"{what} ({shape}) takes {megabytes:.0f} MB > privileged.table_mb={table_mb:g}; choose a coarser privileged.resolution")
+
+
+def cell_of(point: jp.ndarray, lo: jp.ndarray, resolution: float, shape) -> jp.ndarray:
+    """The (row, column) of the grid cell holding `point`, clipped into the grid."""
+    return jp.clip(jp.floor((point - lo) / resolution).astype(jp.int32), 0, jp.array(shape) - 1)
+
+
 class GeodesicTable:
     """Shortest-path distances (m) between the free cells of a scene, per layout, on the device."""
 
@@ -72,10 +83,8 @@ class GeodesicTable:
         require_map(env, "privileged.shaping")
         grid = FreeSpaceGrid(env, resolution, 0.4 * resolution if clearance is None else clearance, wall_cost, preferred_clearance)
         cells = int(np.prod(grid.shape))
-        size = env.num_layouts * cells * cells * 2 / 2**20  # float16: 2 cm at 40 m
-        if size > table_mb:
-            raise ConfigError(f"privileged.resolution={resolution}: the geodesic table of {name!r} ({env.num_layouts} layouts x {cells}^2 cells) "
-                              f"takes {size:.0f} MB > privileged.table_mb={table_mb:g}; choose a coarser resolution")
+        require_size(f"privileged.resolution={resolution}: the geodesic table of {name!r}", f"{env.num_layouts} layouts x {cells}^2 cells",
+                     env.num_layouts * cells * cells * 2 / 2**20, table_mb)  # float16: 2 cm at 40 m
         centres = grid.cell_centre(np.stack(np.unravel_index(np.arange(cells), grid.shape), -1))
         rows = [grid.cost_to_go(centres, np.full(cells, layout)).reshape(cells, cells).astype(np.float16) for layout in range(env.num_layouts)]
         self.table = jp.asarray(np.stack(rows))  # (layouts, goal cell, cell) in m, inf where occupied or cut off
@@ -85,8 +94,8 @@ class GeodesicTable:
         """The geodesic distance (m) from `position` (2,) to `goal` (2,) in `layout`; the
         straight line where no free cell around the position reaches the goal's."""
         clip = lambda i, n: jp.clip(i, 0, n - 1)
-        g = jp.floor((goal - self.lo) / self.resolution).astype(jp.int32)
-        row = self.table[layout, clip(g[0], self.shape[0]) * self.shape[1] + clip(g[1], self.shape[1])].astype(jp.float32)
+        g = cell_of(goal, self.lo, self.resolution, self.shape)
+        row = self.table[layout, g[0] * self.shape[1] + g[1]].astype(jp.float32)
         u = (position - self.lo) / self.resolution - 0.5  # in units of cells, from the first cell's centre
         i0 = jp.floor(u).astype(jp.int32)
         t = u - i0
@@ -116,10 +125,8 @@ class Teacher:
         require_map(env, "privileged.teacher")
         grid = FreeSpaceGrid(env, config.resolution, config.clearance, config.wall_cost, config.preferred_clearance)
         coarse = tuple(int(n) for n in np.ceil((np.asarray(env.arena_hi) - grid.lo) / goal_resolution))
-        size = env.num_layouts * int(np.prod(coarse)) * int(np.prod(grid.shape)) * 2 / 2**20
-        if size > table_mb:
-            raise ConfigError(f"privileged.teacher: the planner's fields of {env.config.mjcf!r} ({env.num_layouts} layouts x {np.prod(coarse)} goal cells x "
-                              f"{np.prod(grid.shape)} cells) take {size:.0f} MB > privileged.table_mb={table_mb:g}; choose a coarser privileged.resolution")
+        require_size(f"privileged.teacher: the planner's fields of {env.config.mjcf!r}", f"{env.num_layouts} layouts x {np.prod(coarse)} goal cells x "
+                     f"{np.prod(grid.shape)} cells", env.num_layouts * int(np.prod(coarse)) * int(np.prod(grid.shape)) * 2 / 2**20, table_mb)
         centres = grid.lo + (np.stack(np.unravel_index(np.arange(int(np.prod(coarse))), coarse), -1) + 0.5) * goal_resolution
         fine = grid.cell_centre(np.stack(np.unravel_index(np.arange(int(np.prod(grid.shape))), grid.shape), -1))
         tables = []
@@ -140,7 +147,7 @@ class Teacher:
         """The teacher's action in [-1, 1]^2 at one state's `pipeline_state`."""
         pos, yaw = self.env.base_pose(data)
         goal = self.env.goal_position(data)
-        g = jp.clip(jp.floor((goal - self.lo) / self.goal_resolution).astype(jp.int32), 0, jp.array(self.coarse) - 1)
+        g = cell_of(goal, self.lo, self.goal_resolution, self.coarse)
         field = self.fields[self.env.layout(data), g[0] * self.coarse[1] + g[1]].astype(jp.float32)
         return steer(pos, yaw, goal, field, self.lo, self.resolution, self.config, self.env.config)
 
