@@ -1,6 +1,7 @@
 """`python -m experiments.analyze`: the study's analyses, from its saved cells.
 
     python -m experiments.analyze family [STUDY=docs/data/results/study] [OUT=<STUDY>/family]
+    python -m experiments.analyze confirm [STUDY=docs/data/results/study] [OUT=<STUDY>/levers_confirm]
     python -m experiments.analyze power [STUDY=docs/data/results/study] [DELTA=0.05]
     python -m experiments.analyze choose SWEEP=docs/data/results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
     python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [OUT=<SWEEP>]
@@ -9,6 +10,8 @@
 family   the pre-registered family of primary comparisons (irm_nav/evaluation/family.py) on
          the test pairs of the sweeps dense, sparse and trap: Holm-corrected, TOST, exact
          tests; writes family.json and family.md
+confirm  the detour levers' confirmatory family (family.LEVERS, docs/results/levers.md) on the
+         test pairs of the sweeps dense and trap; writes confirm.json and confirm.md
 power    from the pilot sweeps (pilot_episode, pilot_time; validation pairs): per pair-draw
          mode the per-seed SD of the paired success-rate difference td3 - irm_td3, the
          correlation of the arms over the seeds, and the seeds that detect DELTA at 80 %
@@ -34,15 +37,15 @@ from irm_nav import cli, records
 from irm_nav.evaluation import family, stats
 from irm_nav.typed_config import ConfigError, coerce
 
-MODES = ("family", "power", "choose", "reread", "screen")
+MODES = ("family", "confirm", "power", "choose", "reread", "screen")
 COMMAND = cli.Command(
-    usage="python -m experiments.analyze family|power|choose|reread|screen [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
+    usage="python -m experiments.analyze family|confirm|power|choose|reread|screen [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
     doc=__doc__,
     options={"STUDY": cli.Option("the study's folder of sweeps (default docs/data/results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
              "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
              "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family and reread write"),
              "PAIR_WITH": cli.Option("reread: the reference, a cell id or a method (its cell without fields; default td3)")},
-    flags={"--family": "the pre-registered family", "--power": "the pilot's power analysis", "--choose": "a choice on validation pairs",
+    flags={"--family": "the pre-registered family", "--confirm": "the detour levers' confirmatory family", "--power": "the pilot's power analysis", "--choose": "a choice on validation pairs",
            "--reread": "a sweep's paired tests, Holm-corrected (exploratory)", "--screen": "reread's tests on the validation pairs (a choice)"},
 )
 
@@ -121,13 +124,15 @@ def main(argv: list[str]):
         which = [f for f in MODES if f"--{f}" in parsed.flags]
         o = parsed.options
         study = Path(o.get("STUDY", "docs/data/results/study"))
-        if which == ["family"]:
-            cells = [c for name in ("dense", "sparse", "trap") for c in cells_of(study / name)]
-            result = family.analyse(cells)
-            folder = Path(o.get("OUT", study / "family"))
-            records.write_json(folder / "family.json", {**result, "versions": records.versions()})
+        if which in (["family"], ["confirm"]):
+            parts, tests, title = (("dense", "sparse", "trap"), family.PRIMARY, "Pre-registered family") if which == ["family"] else \
+                (("dense", "trap"), family.LEVERS, "The detour levers' confirmatory family")
+            cells = [c for name in parts for c in cells_of(study / name)]
+            result = family.analyse(cells, tests=tests, title=title)
+            folder = Path(o.get("OUT", study / ("family" if which == ["family"] else "levers_confirm")))
+            records.write_json(folder / f"{which[0]}.json", {**result, "versions": records.versions()})
             text = family.markdown(result)
-            records.write_text(folder / "family.md", text)
+            records.write_text(folder / f"{which[0]}.md", text)
             print(text)
             return result
         if which == ["power"]:

@@ -21,19 +21,25 @@
 #       levers    a screen: td3 alone and with each detour lever (history 4, curriculum, privileged
 #                 shaping, the planner as a teacher over the first half, the three training levers
 #                 together), static_maze dense, equal env steps and gradient steps
+#       confirm   the screen's candidate (td3 with the teacher over the first half) on the test pairs
+#                 beside the family's td3 and irm_td3 cells of dense and trap (the same cells:
+#                 what one part saved the other skips); `python -m experiments.analyze confirm`
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
 #   OUT=folder (default docs/data/results/study), BUDGET_S=s (start no program after s seconds; rerun the
 #   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
 #   SHARE=s VARIANT="..." (the bonus chosen on validation, for e1, dense, sparse, trap), DRAWS=episode|time
-#   (the pair draws chosen by the pilot, for every part after it).
+#   (the pair draws chosen by the pilot, for every part after it); each defaults to the choice saved in
+#   OUT/choices.json (python -m experiments.run_study writes it), else to share 0.1, no variant, episode.
 set -eu
-part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers}
+part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|confirm}
 out=${OUT:-docs/data/results/study}
 py=${PYTHON:-python3}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
-share=${SHARE:-0.1}
-variant=${VARIANT:-}  # e.g. "intrinsic.centred=true"
-draws=${DRAWS:-episode}  # the pair draws the pilot chose (episode or time)
+chosen() { if [ -f "$out/choices.json" ]; then "$py" -c "import json, sys; v = json.load(open(sys.argv[1])).get(sys.argv[2]); print('' if v is None else v)" "$out/choices.json" "$1"; fi; }
+share=${SHARE:-$(chosen share)}; share=${share:-0.1}
+variant=${VARIANT-$(chosen variant)}  # e.g. "intrinsic.centred=true"
+draws=${DRAWS:-$(chosen draws)}; draws=${draws:-episode}  # the pair draws the pilot chose (episode or time)
+seeds=$(chosen seeds); seeds=${seeds:-28}  # the pilot's seeds per cell for the parts that decide
 common=(PRESET=cpu EPISODES=1000 eval.validation_episodes=1000 BUDGET_S=${BUDGET_S:-0} agent.expl_noise_decay_steps=200000 "${extra[@]}")
 [ "$part" != pilot ] && common+=(pair_draws=$draws)
 bonus="intrinsic.share=$share${variant:+;$variant}"
@@ -57,17 +63,21 @@ case $part in
       intrinsic.weight=0 "intrinsic.share=0|0.03|0.1|0.3" PAIR_WITH="irm_td3:intrinsic.share=0" TRACE=0 ;;
   dense)
     e3="td3:agent.policy_delay=1,ddpg:agent.target_every=2,ddpg:agent.policy_delay=2;agent.target_every=2"
-    sweep NAME=dense STEPS=240000 SEEDS=${2:-28} REWARDS=dense METHODS="$arms,ddpg,a3c,sac,$e3,planner,dwa,random" PAIR_WITH=td3 ;;
+    sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="$arms,ddpg,a3c,sac,$e3,planner,dwa,random" PAIR_WITH=td3 ;;
   sparse)
-    sweep NAME=sparse STEPS=240000 SEEDS=${2:-28} REWARDS=sparse METHODS="$arms" PAIR_WITH=td3 ;;
+    sweep NAME=sparse STEPS=240000 SEEDS=${2:-$seeds} REWARDS=sparse METHODS="$arms" PAIR_WITH=td3 ;;
   trap)
-    sweep NAME=trap STEPS=100000 SEEDS=${2:-28} SCENES=trap_probe REWARDS=sparse METHODS="$arms,planner,dwa,random" PAIR_WITH=td3 ;;
+    sweep NAME=trap STEPS=100000 SEEDS=${2:-$seeds} SCENES=trap_probe REWARDS=sparse METHODS="$arms,planner,dwa,random" PAIR_WITH=td3 ;;
   levers)
     t="privileged.teacher=1;privileged.teacher_steps=120000"
     l="td3,td3:agent.history=4,td3:curriculum.pool=256,td3:privileged.shaping=1,td3:$t,td3:$t;privileged.shaping=1;curriculum.pool=256"
     sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$l" PAIR_WITH=td3 TRACE=0 ;;
+  confirm)
+    t="privileged.teacher=1;privileged.teacher_steps"  # the teacher over the first half of each budget, as screened
+    sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="td3,irm_td3:$bonus,td3:$t=120000" PAIR_WITH=td3
+    sweep NAME=trap STEPS=100000 SEEDS=${2:-$seeds} SCENES=trap_probe REWARDS=sparse METHODS="td3,irm_td3:$bonus,td3:$t=50000" PAIR_WITH=td3 ;;
   reference)
     sweep NAME=reference METHODS=planner,dwa,random REWARDS=dense SEEDS=5 SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze,trap_probe \
       EVAL_SCENES=procedural_maze:test ;;
-  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference or levers" >&2; exit 2 ;;
+  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference, levers or confirm" >&2; exit 2 ;;
 esac

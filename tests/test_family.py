@@ -105,3 +105,31 @@ def test_a_screen_reads_the_validation_pairs_and_never_the_test_pairs(tmp_path):
     assert row["p"] == pytest.approx(stats.paired_t(list(irm.values()), list(td3.values())).p)
     with pytest.raises(ValueError, match="holds validation figures; the analysis reads the test pairs"):
         analyze.main(["reread", f"SWEEP={tmp_path}"])
+
+
+def test_the_levers_family_reads_the_teacher_arm_against_td3_and_irm_td3(tmp_path):
+    import json
+
+    from experiments import analyze
+
+    n = 12
+    cells = [c for c in study(gap=0.0, n=n) if not (c["scene"], c["reward_mode"]) == ("static_maze", "sparse")]
+    td3 = {(c["scene"]): c for c in cells if c["method"] == "td3" and not c["values"]}
+    teacher = {"privileged.teacher": "1", "privileged.teacher_steps": "120000"}
+    for scene, c in td3.items():  # the teacher: 20 points above td3 on every seed of the maze, level on the trap
+        shift = 0.2 if scene == "static_maze" else 0.0
+        cells.append({**cell("td3", scene, c["reward_mode"], [s["success_rate"] + shift for s in c["per_seed"]],
+                             [s["detour"]["timeouts"] for s in c["per_seed"]], values=teacher), "id": f"{c['id']}-teacher"})
+    # a lever arm with other fields is not the teacher
+    cells.append(cell("td3", "static_maze", "dense", [1.0] * n, values={"privileged.teacher": "1", "privileged.teacher_steps": "1", "curriculum.pool": "256"}))
+    for part, scene in (("dense", "static_maze"), ("trap", "trap_probe")):
+        (tmp_path / part / "cells").mkdir(parents=True)
+        for c in cells:
+            if c["scene"] == scene:
+                (tmp_path / part / "cells" / f"{c['id']}{len(c['values'])}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+    result = analyze.main(["confirm", f"STUDY={tmp_path}"])
+    assert result["family_size"] == len(family.LEVERS) == 6 and (tmp_path / "levers_confirm" / "confirm.md").is_file()
+    by = {(r["comparison"], r["outcome"]): r for r in result["tests"]}
+    assert set(by) == {(f"td3+teacher - {b}", o) for b in ("td3", "irm_td3") for o in ("dense SR", "dense detour timeouts", "trap seeds that learn")}
+    assert by["td3+teacher - td3", "dense SR"]["estimate"] == pytest.approx(0.2) and by["td3+teacher - td3", "dense SR"]["verdict"] == "differs"
+    assert by["td3+teacher - td3", "trap seeds that learn"]["p"] == 1.0  # the same seeds learn

@@ -5,7 +5,10 @@ where the text would say "ties", and an exact test for the trap probe's all-or-n
 `PRIMARY` names the family before any of its runs: 3 comparisons (IRM+TD3 vs TD3, ICM+TD3
 vs TD3, IRM+TD3 vs ICM+TD3) x 5 outcomes (success rate and detour-pair timeouts on
 static_maze with the dense and the sparse reward; the share of seeds that learn the trap
-probe) = 15 tests. `analyse(cells)` reads the cells' test pairs (`per_seed`) only and returns
+probe) = 15 tests. `LEVERS` names the detour levers' confirmatory family the same way
+(docs/results/levers.md): the screen's candidate, TD3 with the planner as a teacher,
+against TD3 and against IRM+TD3 x 3 outcomes (dense SR and detour timeouts, the trap
+probe's seeds that learn) = 6 tests. `analyse(cells)` reads the cells' test pairs (`per_seed`) only and returns
 every test with its raw and Holm-adjusted p, its interval, the TOST verdict and the words
 the text may use: "differs" (Holm-rejected), "equivalent within +-margin" (TOST rejected,
 Holm-corrected over the same family) or "not resolved".
@@ -43,6 +46,18 @@ COMPARISONS = (("irm_td3", "td3"), ("icm_td3", "td3"), ("irm_td3", "icm_td3"))
 PRIMARY = tuple((a, b, outcome) for outcome in OUTCOMES for a, b in COMPARISONS)
 
 
+class Arm(NamedTuple):
+    """A cell of a family: its method and the names of the config fields its arm sets
+    (empty: the method's own cell, whatever bonus share it runs at)."""
+    method: str
+    fields: frozenset = frozenset()
+    label: str = ""
+
+
+TEACHER = Arm("td3", frozenset({"privileged.teacher", "privileged.teacher_steps"}), "td3+teacher")
+LEVERS = tuple((TEACHER, b, outcome) for outcome in (OUTCOMES[0], OUTCOMES[1], OUTCOMES[4]) for b in ("td3", "irm_td3"))
+
+
 def seed_values(cell: dict, figure: str, pairs: str = "test") -> dict[int, float]:
     """seed -> the figure on the cell's test pairs (or, for a screen that makes a choice, its validation pairs)."""
     if pairs == "validation":
@@ -64,25 +79,29 @@ def seed_values(cell: dict, figure: str, pairs: str = "test") -> dict[int, float
     return out
 
 
-def find(cells: list[dict], method: str, scene: str, reward_mode: str) -> dict:
-    """The one cell of `method` in the setting: its only arm, or, among several (Table 1's
-    `td3:agent.policy_delay=1` beside `td3`), the arm without fields of its own."""
-    matches = [c for c in cells if c["method"] == method and c["scene"] == scene and c["reward_mode"] == reward_mode and not c.get("reference_policy")]
-    if len(matches) > 1:
+def find(cells: list[dict], arm: str | Arm, scene: str, reward_mode: str) -> dict:
+    """The one cell of `arm` in the setting. A method's name: its only arm, or, among several
+    (Table 1's `td3:agent.policy_delay=1` beside `td3`), the arm without fields of its own;
+    an `Arm` with fields: the cell whose arm sets exactly those fields."""
+    arm = Arm(arm) if isinstance(arm, str) else arm
+    matches = [c for c in cells if c["method"] == arm.method and c["scene"] == scene and c["reward_mode"] == reward_mode and not c.get("reference_policy")]
+    if arm.fields:
+        matches = [c for c in matches if set(c["values"]) == arm.fields]
+    elif len(matches) > 1:
         matches = [c for c in matches if not c["values"]]
     if len(matches) != 1:
-        raise ValueError(f"{len(matches)} cells of {method} on {scene} ({reward_mode}); the family needs one")
+        raise ValueError(f"{len(matches)} cells of {arm.label or arm.method} on {scene} ({reward_mode}); the family needs one")
     return matches[0]
 
 
-def analyse(cells: list[dict], alpha: float = ALPHA) -> dict:
-    """Every test of the family: per test its comparison, n, estimate, interval, raw p, the
-    TOST p where it has a margin; then Holm over the family for the differences and for
-    the equivalences, and the verdict."""
-    rows = [_test(find(cells, a, o.scene, o.reward_mode), find(cells, b, o.scene, o.reward_mode), o, f"{a} - {b}", alpha)
-            for a, b, o in PRIMARY]
-    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha),
-            "title": "Pre-registered family"}
+def analyse(cells: list[dict], alpha: float = ALPHA, tests=PRIMARY, title: str = "Pre-registered family") -> dict:
+    """Every test of the family `tests` (PRIMARY, or LEVERS): per test its comparison, n,
+    estimate, interval, raw p, the TOST p where it has a margin; then Holm over the family
+    for the differences and for the equivalences, and the verdict."""
+    name = lambda arm: arm if isinstance(arm, str) else arm.label
+    rows = [_test(find(cells, a, o.scene, o.reward_mode), find(cells, b, o.scene, o.reward_mode), o, f"{name(a)} - {name(b)}", alpha)
+            for a, b, o in tests]
+    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha), "title": title}
 
 
 def reread(cells: list[dict], reference: dict, alpha: float = ALPHA, pairs: str = "test") -> dict:
