@@ -142,14 +142,15 @@ def test_every_scene_steps_with_the_turtlebot(get_env, name):
     c = get_env(name, robot="turtlebot3")
     env, cfg = c.env, c.env.config
     states = c.reset_batch(jax.random.split(jax.random.PRNGKey(3), 16))
-    assert not np.asarray(jax.vmap(env.in_collision)(states.pipeline_state)).any()
+    assert not np.asarray(jax.jit(jax.vmap(env.in_collision))(states.pipeline_state)).any()
     step = jax.jit(jax.vmap(env.step))
+    position = jax.jit(jax.vmap(lambda d: env.base_pose(d)[0]))
     actions = jax.random.uniform(jax.random.PRNGKey(4), (30, 16, 2), minval=-1.0, maxval=1.0)
     active = np.ones(16, bool)
     for action in actions:
-        before = np.asarray(jax.vmap(lambda d: env.base_pose(d)[0])(states.pipeline_state))
+        before = np.asarray(position(states.pipeline_state))
         states = step(states, action)
-        after = np.asarray(jax.vmap(lambda d: env.base_pose(d)[0])(states.pipeline_state))
+        after = np.asarray(position(states.pipeline_state))
         obs = np.asarray(states.obs)
         assert np.isfinite(obs).all() and obs.shape == (16, env.observation_size) and (obs[:, : cfg.n_bins] <= cfg.lidar_max_range).all()
         moved = np.linalg.norm(after - before, axis=-1)[active]
