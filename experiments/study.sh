@@ -24,6 +24,9 @@
 #       confirm   the screen's candidate (td3 with the teacher over the first half) on the test pairs
 #                 beside the family's td3 and irm_td3 cells of dense and trap (the same cells:
 #                 what one part saved the other skips); `python -m experiments.analyze confirm`
+#       her       hindsight relabelling beside the bonus on the family's sparse sweep: td3 with one-step
+#                 targets, alone and with agent.hindsight=16, next to the family's td3 and irm_td3
+#                 (exploratory; `python -m experiments.analyze reread SWEEP=<OUT>/sparse`)
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
 #   OUT=folder (default docs/data/results/study), BUDGET_S=s (start no program after s seconds; rerun the
 #   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
@@ -31,7 +34,7 @@
 #   (the pair draws chosen by the pilot, for every part after it); each defaults to the choice saved in
 #   OUT/choices.json (python -m experiments.run_study writes it), else to share 0.1, no variant, episode.
 set -eu
-part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|confirm}
+part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|confirm|her}
 out=${OUT:-docs/data/results/study}
 py=${PYTHON:-python3}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
@@ -76,8 +79,10 @@ case $part in
     t="privileged.teacher=1;privileged.teacher_steps"  # the teacher over the first half of each budget, as screened
     sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="td3,irm_td3:$bonus,td3:$t=120000" PAIR_WITH=td3
     sweep NAME=trap STEPS=100000 SEEDS=${2:-$seeds} SCENES=trap_probe REWARDS=sparse METHODS="td3,irm_td3:$bonus,td3:$t=50000" PAIR_WITH=td3 ;;
+  her)
+    sweep NAME=sparse STEPS=240000 SEEDS=${2:-$seeds} REWARDS=sparse METHODS="td3,irm_td3:$bonus,td3:agent.n_step=1,td3:agent.n_step=1;agent.hindsight=16" PAIR_WITH=td3 ;;
   reference)
     sweep NAME=reference METHODS=planner,dwa,random REWARDS=dense SEEDS=5 SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze,trap_probe \
       EVAL_SCENES=procedural_maze:test ;;
-  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference, levers or confirm" >&2; exit 2 ;;
+  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference, levers, confirm or her" >&2; exit 2 ;;
 esac

@@ -257,8 +257,8 @@ TD3 = Algorithm(_agent, TD3Config, "twin critics, clipped double-Q, target smoot
 DDPG = Algorithm(_agent, TD3Config, "one critic, no target smoothing, the actor and targets after every critic update (Lillicrap et al. 2016)",
                  defaults={"agent.heads": 1, "agent.policy_delay": 1, "agent.target_every": 1, "agent.target_smoothing": False}, intrinsic=True)
 # The bonus methods hold their bonus at the share of the reward's magnitude the study's E1
-# chose on the validation pairs (`intrinsic.share`; docs/RESULTS.md, "Choices on the
-# validation pairs"): a fixed weight drifts off its scale, and a small one leaves TD3 in effect.
+# chose on the validation pairs (`intrinsic.share`; docs/RESULTS.md, "E1"): a fixed weight
+# drifts off its scale, and a small one leaves TD3 in effect.
 SHARE = 0.03
 ICM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the ICM bonus", defaults={"intrinsic.modules": ("icm",), "intrinsic.share": SHARE}, intrinsic=True)
 IRM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the IRM bonus (ICM and REM): the paper's method",
