@@ -29,14 +29,15 @@ $(VENV)/.installed-distributed: $(VENV)/.installed
 # two workers (pytest-xdist): XLA compiles a program on one core, so one pytest process
 # leaves the second core of CI's machine idle; tests/conftest.py groups what shares a fixture.
 # The tests' compiled programs persist between runs in TEST_CACHE (JAX's cache keys a program
-# by its code, options and versions), so a rerun after an edit compiles only what changed.
+# by its code, options and versions), so a rerun after an edit compiles only what changed;
+# the 25 slowest tests are listed at the end (where the suite's time goes).
 TEST_CACHE ?= $(HOME)/.cache/irm_nav/jax-tests
 test: install $(VENV)/.installed-distributed
-	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup tests
+	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --durations=25 tests
 
 # the unit and oracle tests, no training run, sweep or subprocess (tests marked slow): the loop while editing
 test-fast: install $(VENV)/.installed-distributed
-	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow" tests
+	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --durations=25 -m "not slow" tests
 
 train: install
 	$(PY) -m irm_nav.train $(TRAIN_ARGS)
