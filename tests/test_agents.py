@@ -318,6 +318,7 @@ def test_c51_target_takes_the_head_with_the_smaller_expectation():
     np.testing.assert_allclose(np.asarray(target), [[0.0, 1.0, 0.0], [0.0, 0.5, 0.5]], atol=1e-5)
 
 
+@pytest.mark.slow  # a training iteration
 def test_per_environment_noise_levels_are_drawn_in_range_and_again_when_an_episode_ends():
     from irm_nav.agents import make_agent
     from tests.point_env import PointGoal

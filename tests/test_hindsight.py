@@ -86,6 +86,7 @@ def test_future_goals_are_uniform_over_the_steps_left_in_the_episode(env):
     assert set(np.unique(k)) == {1, 2} and abs(np.mean(k == 1) - 0.5) < 0.03
 
 
+@pytest.mark.slow  # a training iteration
 def test_a_runs_replay_holds_copies_whose_rewards_match_their_goals():
     config = make_config("test", algo="td3", **{"agent.hindsight": 6, "agent.n_step": 1, "env.reward_mode": "sparse", "agent.learning_starts": 10_000})
     trainer = device_trainer(config)

@@ -73,6 +73,7 @@ def test_the_shaping_term_is_potential_based_and_telescopes(get_env):
     np.testing.assert_allclose(d0, np.hypot(5.0, 5.0), atol=0.25)
 
 
+@pytest.mark.slow  # a training iteration
 def test_the_trained_actor_sees_the_robots_observation_only():
     config = make_config("test", algo="td3", **{"privileged.shaping": 1.0})
     trainer = device_trainer(config)
@@ -122,6 +123,7 @@ def test_the_taught_actor_loss_by_hand():
     np.testing.assert_allclose(g_taught, g_plain / np.mean(np.abs(q)), rtol=1e-5)
 
 
+@pytest.mark.slow  # a training iteration
 def test_the_replay_keeps_the_teachers_label_of_the_state_acted_in():
     from irm_nav.agents.replay import Transition, n_step
 
