@@ -21,13 +21,24 @@ def test_tiny_bench_writes_rows_and_adds_to_them(tmp_path):
     assert len(json.loads((tmp_path / "bench.json").read_text())["rows"]) == 8
 
 
+def test_the_memory_variants_are_valid_configs_of_every_preset():
+    from irm_nav.training.config import make_config
+
+    assert list(bench.MEMORY) == ["memoryless", "history 4", "gru"]
+    for preset in ("gpu", "cpu", "test"):
+        for fields in bench.MEMORY.values():
+            make_config(preset, algo="td3", **fields)  # a bad combination stops with a ConfigError
+
+
 @pytest.mark.slow
-def test_the_memory_section_times_td3_with_and_without_memory(tmp_path):
+def test_the_memory_section_times_td3_with_and_without_memory(tmp_path, monkeypatch):
+    # two of the section's variants (the recurrent core's training is tests/test_memory.py's)
+    monkeypatch.setattr(bench, "MEMORY", {"memoryless": {}, "history 2": {"agent.history": 2}})
     rows = bench.main(["SECTIONS=memory", "PRESET=test", "REPEATS=1", f"OUT={tmp_path}"])["rows"]
-    assert [(r["algo"], r["variant"]) for r in rows] == [("td3", "memoryless"), ("td3", "history 4"), ("td3", "gru")]
+    assert [(r["algo"], r["variant"]) for r in rows] == [("td3", "memoryless"), ("td3", "history 2")]
     for r in rows:  # the same update count per call in every variant, and each figure from the row's own median
         assert r["ms_per_update"] == pytest.approx(1e3 / r["updates_per_s"]) and r["updates_per_s"] == pytest.approx(rows[0]["updates_per_s"] * rows[0]["median_s"] / r["median_s"])
-    assert "| td3 gru | 16 | 64 |" in (tmp_path / "bench.md").read_text()
+    assert "| td3 history 2 | 16 | 64 |" in (tmp_path / "bench.md").read_text()
 
 
 @pytest.mark.parametrize(
