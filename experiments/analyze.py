@@ -37,6 +37,10 @@ from irm_nav import cli, records
 from irm_nav.evaluation import family, stats
 from irm_nav.typed_config import ConfigError, coerce
 
+FAMILIES = {  # mode -> (the study's sweeps it reads, its tests, its title, its default OUT under STUDY)
+    "family": (("dense", "sparse", "trap"), family.PRIMARY, "Pre-registered family", "family"),
+    "confirm": (("dense", "trap"), family.LEVERS, "The detour levers' confirmatory family", "levers_confirm"),
+}
 MODES = ("family", "confirm", "power", "choose", "reread", "screen")
 COMMAND = cli.Command(
     usage="python -m experiments.analyze family|confirm|power|choose|reread|screen [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
@@ -124,12 +128,11 @@ def main(argv: list[str]):
         which = [f for f in MODES if f"--{f}" in parsed.flags]
         o = parsed.options
         study = Path(o.get("STUDY", "docs/data/results/study"))
-        if which in (["family"], ["confirm"]):
-            parts, tests, title = (("dense", "sparse", "trap"), family.PRIMARY, "Pre-registered family") if which == ["family"] else \
-                (("dense", "trap"), family.LEVERS, "The detour levers' confirmatory family")
+        if which and which[0] in FAMILIES:
+            parts, tests, title, default_out = FAMILIES[which[0]]
             cells = [c for name in parts for c in cells_of(study / name)]
             result = family.analyse(cells, tests=tests, title=title)
-            folder = Path(o.get("OUT", study / ("family" if which == ["family"] else "levers_confirm")))
+            folder = Path(o.get("OUT", study / default_out))
             records.write_json(folder / f"{which[0]}.json", {**result, "versions": records.versions()})
             text = family.markdown(result)
             records.write_text(folder / f"{which[0]}.md", text)

@@ -55,7 +55,8 @@ class Arm(NamedTuple):
 
 
 TEACHER = Arm("td3", frozenset({"privileged.teacher", "privileged.teacher_steps"}), "td3+teacher")
-LEVERS = tuple((TEACHER, b, outcome) for outcome in (OUTCOMES[0], OUTCOMES[1], OUTCOMES[4]) for b in ("td3", "irm_td3"))
+LEVER_OUTCOMES = ("dense SR", "dense detour timeouts", "trap seeds that learn")
+LEVERS = tuple((TEACHER, b, outcome) for outcome in OUTCOMES if outcome.name in LEVER_OUTCOMES for b in ("td3", "irm_td3"))
 
 
 def seed_values(cell: dict, figure: str, pairs: str = "test") -> dict[int, float]:
