@@ -2,7 +2,9 @@
 
 JSON is written to a temporary file and renamed over the target, so a run killed while
 writing leaves the previous file or the new one, never half of one; NaN and infinities
-(undefined figures) become null, so any JSON parser reads the files.
+(undefined figures) become null, so any JSON parser reads the files. Objects are indented one
+key per line, and a list of numbers or strings is written on one line: the files stay readable
+and diffable by key while per-episode records (thousands of numbers per seed) stay compact.
 """
 
 from __future__ import annotations
@@ -52,8 +54,19 @@ def jsonable(value):
     return value
 
 
+def dumps(value, depth: int = 0) -> str:
+    """`value` (already `jsonable`) as strict JSON: one key per line, flat lists on one line."""
+    pad, inner = " " * depth, " " * (depth + 1)
+    if isinstance(value, dict) and value:
+        items = (f"{inner}{json.dumps(k)}: {dumps(v, depth + 1)}" for k, v in value.items())
+        return "{\n" + ",\n".join(items) + f"\n{pad}}}"
+    if isinstance(value, list) and any(isinstance(v, (dict, list)) for v in value):
+        return "[\n" + ",\n".join(inner + dumps(v, depth + 1) for v in value) + f"\n{pad}]"
+    return json.dumps(value, separators=(",", ":") if isinstance(value, list) else None, allow_nan=False)
+
+
 def write_json(path: str | Path, data) -> Path:
-    return write_text(path, json.dumps(jsonable(data), indent=1, allow_nan=False))
+    return write_text(path, dumps(jsonable(data)))
 
 
 def write_text(path: str | Path, text: str) -> Path:
