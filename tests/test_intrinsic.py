@@ -263,7 +263,7 @@ def test_intrinsic_share_is_the_weighted_bonus_share_of_the_reward_magnitude():
     metrics = {**counts, "count/env_steps": 100.0, "sum/reward_external_abs": 30.0, "sum/reward_intrinsic": 10.0}
     summary = summarize_call(metrics)
     assert summary["train/intrinsic_share"] == pytest.approx(10.0 / 40.0)
-    assert summary["reward/intrinsic"] == pytest.approx(0.1)
+    assert summary["reward/intrinsic"] == pytest.approx(0.1) and summary["reward/magnitude"] == pytest.approx(40.0 / 100.0)
 
 
 

@@ -220,12 +220,20 @@ def test_method_arms_and_reference_rows_are_cells_of_their_own():
             sweep.parse_args(argv)
 
 
-def test_bonus_share_columns_average_the_first_and_last_quarter_of_calls_after_learning_starts():
+def test_bonus_share_columns_pool_the_first_and_last_quarter_of_calls_after_learning_starts():
     from irm_nav.sweep.report import _bonus_share
 
     # ten calls of 100 env steps; learning starts at 200: the first two calls (bonus masked) do not count
     shares = [[0.0, 0.0, 0.4, 0.2, 0.1, 0.1, 0.0, 0.0, 0.3, 0.1], [0.0, 0.0, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5]]
-    cell = {"config": {"agent": {"learning_starts": 200}}, "curves": {"env_steps": list(range(100, 1001, 100)), "intrinsic_share": shares}}
-    assert _bonus_share(cell, 0, first=True) == pytest.approx(0.3) and _bonus_share(cell, 0, first=False) == pytest.approx(0.2)
+    magnitude = [[1.0, 1.0, 1.0, 3.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0], [1.0] * 10]
+    curves = {"env_steps": list(range(100, 1001, 100)), "intrinsic_share": shares, "reward_magnitude": magnitude}
+    cell = {"config": {"agent": {"learning_starts": 200}}, "curves": curves}
+    # sum |w b| / sum (|r_ext| + |w b|): (0.4 * 1 + 0.2 * 3) / (1 + 3) over the quarter's two calls
+    assert _bonus_share(cell, 0, first=True) == pytest.approx(0.25) and _bonus_share(cell, 0, first=False) == pytest.approx(0.2)
     assert _bonus_share(cell, 1, first=True) == pytest.approx(0.5)  # a quarter of 8 calls: 2
+    # without the magnitude curve, an uncentred bonus gives it: the call's mean bonus over its share
+    older = {"env_steps": curves["env_steps"], "intrinsic_share": [[0.0, 0.0, 0.5, 0.25] + [0.5] * 6],
+             "intrinsic_reward": [[0.0, 0.0, 1.0, 3.0] + [1.0] * 6]}  # magnitudes 2 and 12
+    assert _bonus_share({"config": {"agent": {"learning_starts": 200}}, "curves": older}, 0, first=True) == pytest.approx(4.0 / 14.0)
+    assert _bonus_share({"config": {"agent": {"learning_starts": 200}, "intrinsic": {"centred": True}}, "curves": older}, 0, first=True) is None
     assert _bonus_share({"curves": {}}, 0, first=True) is None

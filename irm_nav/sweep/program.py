@@ -42,6 +42,7 @@ CURVES = {
     "success_rate": "train/success_rate",
     "intrinsic_reward": "reward/intrinsic",
     "intrinsic_share": "train/intrinsic_share",
+    "reward_magnitude": "reward/magnitude",
     "episode_return": "train/episode_return",
     "goals": "train/goals",
 }

@@ -211,9 +211,13 @@ def _at(values, i):
 
 
 def _bonus_share(cell: dict, i: int, first: bool):
-    """Seed i's `train/intrinsic_share` averaged over the first (or last) quarter of its
-    logging calls after learning starts (before it the bonus is masked): what part of the
-    reward the critic learned from was the bonus."""
+    """Seed i's bonus share over the first (or last) quarter of its logging calls after
+    learning starts (before it the bonus is masked): sum |w b| / sum (|r_ext| + |w b|) over
+    the quarter's env steps, the quantity `intrinsic.share` holds over its statistics'
+    window; what part of the reward the critic learned from was the bonus. Each call's share
+    is weighted by its reward magnitude (a call without external reward and with a small
+    bonus counts for little); cells logged before the magnitude curve existed give it, for an
+    uncentred (non-negative) bonus, as the call's mean bonus over its share."""
     curves = cell.get("curves") or {}
     shares = curves.get("intrinsic_share")
     if not shares:
@@ -221,11 +225,21 @@ def _bonus_share(cell: dict, i: int, first: bool):
     config = cell.get("config", {})
     agent = config.get("agent", config.get("learner", {}))
     starts = agent.get("learning_starts", 0)
-    calls = np.asarray(shares[i], float)[np.asarray(curves["env_steps"]) > starts]
-    if not len(calls):
+    after = np.asarray(curves["env_steps"]) > starts
+    share = np.asarray(shares[i], float)[after]
+    if "reward_magnitude" in curves:
+        magnitude = np.asarray(curves["reward_magnitude"][i], float)[after]
+    elif not (config.get("intrinsic") or {}).get("centred", False) and "intrinsic_reward" in curves:
+        bonus = np.asarray(curves["intrinsic_reward"][i], float)[after]
+        magnitude = np.divide(bonus, share, out=np.zeros_like(bonus), where=share > 0)
+    else:
         return None
-    quarter = max(1, -(-len(calls) // 4))
-    return mean_or_nan(calls[:quarter] if first else calls[-quarter:])
+    if not len(share):
+        return None
+    quarter = max(1, -(-len(share) // 4))
+    part = slice(None, quarter) if first else slice(-quarter, None)
+    total = np.nansum(magnitude[part])
+    return float(np.nansum(share[part] * magnitude[part]) / total) if total > 0 else None
 
 
 def aggregate(groups: dict[str, list[dict]], reps: int, reference: str = "td3") -> list[dict]:

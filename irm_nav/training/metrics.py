@@ -29,6 +29,8 @@ def summarize_call(metrics: dict) -> dict:
     m = {k: float(v) for k, v in metrics.items()}
     episodes = max(m["count/episodes"], 1.0)
     steps = max(m["count/env_steps"], 1.0)
+    bonus_abs = m.get("sum/reward_intrinsic_abs", m["sum/reward_intrinsic"])
+    magnitude = m["sum/reward_external_abs"] + bonus_abs
     out = {
         "episodes": m["count/episodes"],
         "train/goals": m["count/goals"],
@@ -41,8 +43,8 @@ def summarize_call(metrics: dict) -> dict:
         "reward/external": m["sum/reward_external"] / steps,
         "reward/intrinsic": m["sum/reward_intrinsic"] / steps,
         # the weighted bonus's share of all the reward the critic learns from, by magnitude
-        "train/intrinsic_share": m.get("sum/reward_intrinsic_abs", m["sum/reward_intrinsic"])
-        / max(m["sum/reward_external_abs"] + m.get("sum/reward_intrinsic_abs", m["sum/reward_intrinsic"]), 1e-12),
+        "train/intrinsic_share": bonus_abs / max(magnitude, 1e-12),
+        "reward/magnitude": magnitude / steps,  # |r_ext| + |w b| per env step: the share's denominator
         "updates": m["count/updates"],
         # each term of the task's reward per env step (irm_nav/envs/reward.py)
         **{f"reward/{k.removeprefix('sum/reward_')}": v / steps for k, v in m.items()
