@@ -239,7 +239,9 @@ def _bonus_share(cell: dict, i: int, first: bool):
     quarter = max(1, -(-len(share) // 4))
     part = slice(None, quarter) if first else slice(-quarter, None)
     total = np.nansum(magnitude[part])
-    return float(np.nansum(share[part] * magnitude[part]) / total) if total > 0 else None
+    if total > 0:
+        return float(np.nansum(share[part] * magnitude[part]) / total)
+    return 0.0 if np.all(share[part] == 0) else None  # no bonus at all: share 0
 
 
 def aggregate(groups: dict[str, list[dict]], reps: int, reference: str = "td3") -> list[dict]:
