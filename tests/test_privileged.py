@@ -3,6 +3,8 @@ line of an empty arena and the fine-grid shortest paths of a maze, the shaping t
 its closed form (it telescopes to k times the start's geodesic distance), an actor's inputs
 that carry no map, and the settings that stop with one line."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -139,6 +141,12 @@ def test_the_replay_keeps_the_teachers_label_of_the_state_acted_in():
     # an n-step transition keeps the label of its first step
     window = Transition(*(jp.zeros((3, 2)) for _ in range(8)), teacher_action=jp.arange(12.0).reshape(3, 2, 2))
     np.testing.assert_array_equal(n_step(window, jp.zeros((3, 2)), 0.9).teacher_action, np.arange(4.0).reshape(2, 2))
+
+
+def test_td3_teacher_is_td3_with_the_confirmed_teacher_settings():
+    named = make_config("cpu", algo="td3_teacher")
+    by_fields = make_config("cpu", algo="td3", **{"privileged.teacher": 1.0, "privileged.teacher_steps": 120_000})
+    assert named.privileged.teacher == 1.0 and dataclasses.replace(named, algo="td3") == by_fields
 
 
 def test_bad_teacher_settings_stop_with_one_line(get_env):

@@ -22,6 +22,7 @@ ALGORITHMS: dict[str, Algorithm] = {
     "icm_td3": td3.ICM_TD3,
     "irm_td3": td3.IRM_TD3,  # the paper's method
     "sac": sac.SAC,
+    "td3_teacher": td3.TD3_TEACHER,  # the detour levers' pick
 }
 
 

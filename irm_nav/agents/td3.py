@@ -263,3 +263,7 @@ SHARE = 0.03
 ICM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the ICM bonus", defaults={"intrinsic.modules": ("icm",), "intrinsic.share": SHARE}, intrinsic=True)
 IRM_TD3 = Algorithm(_agent, TD3Config, "TD3 with the IRM bonus (ICM and REM): the paper's method",
                     defaults={"intrinsic.modules": ("icm", "rem"), "intrinsic.share": SHARE}, intrinsic=True)
+# The detour levers' confirmed pick (docs/results/levers.md): TD3 with the planner as its
+# teacher over the first 120k env steps, half the study's 240k budget, RL alone after.
+TD3_TEACHER = Algorithm(_agent, TD3Config, "TD3 with the map's planner as a teacher over its first 120k env steps (training only; the actor sees the lidar)",
+                        defaults={"privileged.teacher": 1.0, "privileged.teacher_steps": 120_000}, intrinsic=True)

@@ -130,7 +130,8 @@ class TrainConfig:
                     f"curriculum.pool ({self.curriculum.pool}) must be >= the environments of a device ({self.num_envs // self.devices}): each step may add one pair per environment")
         if self.privileged.teacher:
             require(isinstance(self.agent, TD3Config) and self.agent.recurrent == "none",
-                    f"privileged.teacher takes the memoryless TD3 learner (td3, ddpg, icm_td3, irm_td3; agent.history allowed), not {self.algo}"
+                    f"privileged.teacher takes the memoryless TD3 learner ({', '.join(n for n in agents.names() if agents.get(n).config is TD3Config)};"
+                    f" agent.history allowed), not {self.algo}"
                     + (" with agent.recurrent" if isinstance(self.agent, TD3Config) else ""))
         minibatches = getattr(self.agent, "minibatches", None)
         require(
