@@ -33,11 +33,11 @@ $(VENV)/.installed-distributed: $(VENV)/.installed
 # the 25 slowest tests are listed at the end (where the suite's time goes).
 TEST_CACHE ?= $(HOME)/.cache/irm_nav/jax-tests
 test: install $(VENV)/.installed-distributed
-	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --durations=25 tests
+	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=25 tests
 
 # the unit and oracle tests, no training run, sweep or subprocess (tests marked slow): the loop while editing
 test-fast: install $(VENV)/.installed-distributed
-	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --durations=25 -m "not slow" tests
+	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=25 -m "not slow" tests
 
 train: install
 	$(PY) -m irm_nav.train $(TRAIN_ARGS)

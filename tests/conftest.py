@@ -27,14 +27,19 @@ from irm_nav.training.loop import run
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="irm_nav_jax_cache_")
 os.environ.setdefault("IRM_NAV_CACHE", os.environ["JAX_COMPILATION_CACHE_DIR"])  # the tools' own cache: the same folder
+# Every program is cached, however quick to compile, as the tools cache them
+# (irm_nav/training/compile_cache.py): the many small ones cost more to compile than to load.
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 # `make test` runs the suite in two pytest-xdist workers (XLA compiles on one core; CI has
 # two) with --dist loadgroup, each group in one worker: a module's tests, so that its module
 # fixtures are built once; every test of a shared run below, whatever its module; and each
 # test function of tests/test_train.py on its own (they share no fixture), which evens out
-# the workers.
+# the workers. The workers take the groups in collection order (--no-loadscope-reorder), so
+# the collection puts the long groups first (the shared runs, then the groups holding a
+# slow test) and the many short ones after, where they fill whichever worker frees first.
 SHARED_RUNS = ("small_sweep", "tiny_run")
 
 
@@ -44,6 +49,7 @@ def pytest_configure(config):
 
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
 def pytest_collection_modifyitems(items):
+    groups = {}
     for item in items:
         shared = [name for name in SHARED_RUNS if name in item.fixturenames]
         module = item.module.__name__
@@ -51,6 +57,12 @@ def pytest_collection_modifyitems(items):
         item.add_marker(pytest.mark.xdist_group(group))
         if shared:  # a test of a shared training run or sweep is slow whatever its module
             item.add_marker(pytest.mark.slow)
+        groups[item] = group
+    rank = {}
+    for item, group in groups.items():
+        length = 0 if group in SHARED_RUNS else 1 if item.get_closest_marker("slow") else 2
+        rank[group] = min(rank.get(group, 2), length)
+    items.sort(key=lambda item: rank[groups[item]])  # stable: each group keeps its order
 
 
 class Compiled(NamedTuple):
