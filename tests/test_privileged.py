@@ -56,13 +56,14 @@ def test_the_shaping_term_is_potential_based_and_telescopes(get_env):
     shaped = Shaped(env, table, k, 1.0)  # undiscounted: the terms of an episode sum to k * (phi(s_T) - phi(s_0))
     state = env.reset_to(jp.array([-3.0, -3.0]), jp.float32(np.pi / 4), jp.array([2.0, 2.0]))
     plain_step, step = jax.jit(env.step), jax.jit(shaped.step)
-    d0 = float(table.distance(state.pipeline_state.qpos[:2], jp.array([2.0, 2.0]), 0))
+    distance = jax.jit(lambda s: table.distance(s.pipeline_state.qpos[:2], jp.array([2.0, 2.0]), 0))
+    d0 = float(distance(state))
     total, plain = 0.0, state
     for _ in range(200):
         nxt, plain_nxt = step(state, jp.array([1.0, 0.0])), plain_step(plain, jp.array([1.0, 0.0]))
         # the actor's inputs carry no map: the observation is the plain env's, bit for bit
         np.testing.assert_array_equal(np.asarray(nxt.obs), np.asarray(plain_nxt.obs))
-        phi = lambda s: -float(table.distance(s.pipeline_state.qpos[:2], jp.array([2.0, 2.0]), 0))
+        phi = lambda s: -float(distance(s))
         expected = k * ((0.0 if float(nxt.done) else phi(nxt)) - phi(state))
         np.testing.assert_allclose(float(nxt.reward) - float(plain_nxt.reward), expected, atol=1e-4)
         np.testing.assert_allclose(float(nxt.metrics["reward/shaping"]), expected, atol=1e-4)
