@@ -165,7 +165,7 @@ def main(argv: list[str]):
         raise ConfigError(f"give one of: {', '.join(MODES)}")
 
     argv = [f"--{a}" if a in MODES else a for a in argv]
-    return cli.run(COMMAND, argv, analyze)
+    return cli.run(COMMAND, argv, analyze, errors=(family.CellError,))
 
 
 if __name__ == "__main__":

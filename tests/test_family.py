@@ -86,7 +86,7 @@ def test_reread_holds_every_learner_of_the_setting_against_the_reference_in_one_
         analyze.main(["reread", f"SWEEP={tmp_path}", "PAIR_WITH=sac"])
 
 
-def test_a_screen_reads_the_validation_pairs_and_never_the_test_pairs(tmp_path):
+def test_a_screen_reads_the_validation_pairs_and_never_the_test_pairs(tmp_path, capsys):
     import json
 
     from experiments import analyze
@@ -103,11 +103,14 @@ def test_a_screen_reads_the_validation_pairs_and_never_the_test_pairs(tmp_path):
     td3, irm = (family.seed_values(c, "success_rate", "validation") for c in (cells[0], cells[2]))
     row = [r for r in result["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]
     assert row["p"] == pytest.approx(stats.paired_t(list(irm.values()), list(td3.values())).p)
-    with pytest.raises(ValueError, match="holds validation figures; the analysis reads the test pairs"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
         analyze.main(["reread", f"SWEEP={tmp_path}"])
+    err = capsys.readouterr().err.strip()
+    assert "holds validation figures; the analysis reads the test pairs" in err and "\n" not in err
 
 
-def test_the_levers_family_reads_the_teacher_arm_against_td3_and_irm_td3(tmp_path):
+def test_the_levers_family_reads_the_teacher_arm_against_td3_and_irm_td3(tmp_path, capsys):
     import json
 
     from experiments import analyze
@@ -133,3 +136,10 @@ def test_the_levers_family_reads_the_teacher_arm_against_td3_and_irm_td3(tmp_pat
     assert set(by) == {(f"td3+teacher - {b}", o) for b in ("td3", "irm_td3") for o in ("dense SR", "dense detour timeouts", "trap seeds that learn")}
     assert by["td3+teacher - td3", "dense SR"]["estimate"] == pytest.approx(0.2) and by["td3+teacher - td3", "dense SR"]["verdict"] == "differs"
     assert by["td3+teacher - td3", "trap seeds that learn"]["p"] == 1.0  # the same seeds learn
+    for path in (tmp_path / "dense" / "cells").glob("*irm_td3*"):  # a family's cell not run yet: one line, no traceback
+        path.unlink()
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        analyze.main(["confirm", f"STUDY={tmp_path}"])
+    err = capsys.readouterr().err.strip()
+    assert "0 cells of irm_td3 on static_maze (dense); the family needs one" in err and "\n" not in err

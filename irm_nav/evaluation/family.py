@@ -26,6 +26,11 @@ ALPHA = 0.05
 LEARNED = 0.05  # a trap-probe seed has learned when its test success rate reaches this (50 of 1,000 episodes)
 
 
+class CellError(ValueError):
+    """A cell the analysis cannot read (validation figures only) or a family's cell missing:
+    bad input, which the command line reports in one line."""
+
+
 class Outcome(NamedTuple):
     name: str
     scene: str
@@ -64,9 +69,9 @@ def seed_values(cell: dict, figure: str, pairs: str = "test") -> dict[int, float
     if pairs == "validation":
         per_seed = cell["validation"]["per_seed"] if "validation" in cell else cell["per_seed"] if cell.get("pair_set") == "validation" else None
         if per_seed is None:
-            raise ValueError(f"cell {cell['id']} has no validation figures")
+            raise CellError(f"cell {cell['id']} has no validation figures")
     elif cell.get("pair_set", "test") != "test":
-        raise ValueError(f"cell {cell['id']} holds {cell['pair_set']} figures; the analysis reads the test pairs")
+        raise CellError(f"cell {cell['id']} holds {cell['pair_set']} figures; the analysis reads the test pairs")
     else:
         per_seed = cell["per_seed"]
     out = {}
@@ -91,7 +96,7 @@ def find(cells: list[dict], arm: str | Arm, scene: str, reward_mode: str) -> dic
     elif len(matches) > 1:
         matches = [c for c in matches if not c["values"]]
     if len(matches) != 1:
-        raise ValueError(f"{len(matches)} cells of {arm.label or arm.method} on {scene} ({reward_mode}); the family needs one")
+        raise CellError(f"{len(matches)} cells of {arm.label or arm.method} on {scene} ({reward_mode}); the family needs one (its sweep: experiments/study.sh)")
     return matches[0]
 
 
