@@ -216,8 +216,8 @@ def _bonus_share(cell: dict, i: int, first: bool):
     the quarter's env steps, the quantity `intrinsic.share` holds over its statistics'
     window; what part of the reward the critic learned from was the bonus. Each call's share
     is weighted by its reward magnitude (a call without external reward and with a small
-    bonus counts for little); cells logged before the magnitude curve existed give it, for an
-    uncentred (non-negative) bonus, as the call's mean bonus over its share."""
+    bonus counts for little); a cell without the magnitude curve gives it, for an uncentred
+    (non-negative) bonus, as the call's mean bonus over its share."""
     curves = cell.get("curves") or {}
     shares = curves.get("intrinsic_share")
     if not shares:
