@@ -32,11 +32,9 @@ def training_reset_keys(seed: int, num_envs: int, episodes: int) -> set[bytes]:
     environment; then the pair draws' fold_in(pairs key, k))."""
     k_env = jax.random.split(jax.random.PRNGKey(seed), 4)[0]
     first = jax.random.split(collectives.own_key(k_env, None), num_envs)
-    out = {k.tobytes() for k in np.asarray(first)}
-    for key in first:
-        pairs = jax.random.fold_in(key, PAIRS_STREAM)
-        out |= {np.asarray(jax.random.fold_in(pairs, k)).tobytes() for k in range(1, episodes)}
-    return out
+    pairs = jax.vmap(jax.random.fold_in, in_axes=(0, None))(first, PAIRS_STREAM)
+    later = jax.vmap(jax.vmap(jax.random.fold_in, in_axes=(None, 0)), in_axes=(0, None))(pairs, np.arange(1, episodes))
+    return {k.tobytes() for k in np.asarray(first)} | {k.tobytes() for k in np.asarray(later).reshape(-1, 2)}
 
 
 def test_the_three_pair_sets_are_disjoint(get_env):
@@ -48,8 +46,12 @@ def test_the_three_pair_sets_are_disjoint(get_env):
         assert not training & test and not training & validation
     # and the pairs themselves: no start/goal pair of one set is in another
     compiled = get_env("static_maze")
-    pairs = lambda keys: {tuple(np.round(np.concatenate([s.pipeline_state.qpos[:2], s.pipeline_state.mocap_pos[compiled.env._goal_mocap, :2]]), 5))
-                          for s in [jax.tree.map(lambda x, i=i: x[i], compiled.reset_batch(keys)) for i in range(len(keys))]}
+
+    def pairs(keys):
+        data = compiled.reset_batch(keys).pipeline_state
+        start, goal = np.asarray(data.qpos[:, :2]), np.asarray(data.mocap_pos[:, compiled.env._goal_mocap, :2])
+        return {tuple(row) for row in np.round(np.concatenate([start, goal], axis=1), 5)}
+
     test_pairs = pairs(jax.random.split(jax.random.PRNGKey(e.seed), 64))
     validation_pairs = pairs(jax.random.split(jax.random.PRNGKey(e.validation_seed), 64))
     assert len(test_pairs) == len(validation_pairs) == 64 and not test_pairs & validation_pairs
@@ -71,9 +73,9 @@ def test_episode_draws_give_every_arm_the_same_pairs_per_environment(get_env):
     starts = {}
     for draws in ("episode", "time"):
         wrapped = AutoReset(env, draws)
-        step = jax.jit(wrapped.step)
+        reset, step = jax.jit(wrapped.reset), jax.jit(wrapped.step)
         for arm, action in {"still": jp.array([-1.0, 0.0]), "straight": jp.array([1.0, 0.0])}.items():
-            state = jax.jit(wrapped.reset)(jax.random.PRNGKey(3))
+            state = reset(jax.random.PRNGKey(3))
             seen, ends = [], []
             for t in range(300):
                 state = step(state, action)

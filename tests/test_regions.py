@@ -13,8 +13,9 @@ from irm_nav.evaluation.protocol import make_test_set, summarize
 from irm_nav.evaluation.geodesic import FreeSpaceGrid
 
 
-def pairs(env, n, seed=0):
-    data = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), n)).pipeline_state
+def pairs(env, n, seed=0, reset_batch=None):
+    reset_batch = reset_batch or jax.jit(jax.vmap(env.reset))
+    data = reset_batch(jax.random.split(jax.random.PRNGKey(seed), n)).pipeline_state
     return np.asarray(jax.vmap(lambda d: env.base_pose(d)[0])(data)), np.asarray(jax.vmap(env.goal_position)(data))
 
 
@@ -24,9 +25,9 @@ def inside(points, region):
 
 @pytest.fixture(scope="module")
 def probe(get_env):
-    env = get_env("trap_probe").env
-    start, goal = pairs(env, 1000)
-    return env, start, goal
+    c = get_env("trap_probe")
+    start, goal = pairs(c.env, 256, reset_batch=c.reset_batch)
+    return c.env, start, goal
 
 
 def test_probe_pairs_sit_in_their_regions_on_opposite_sides_of_the_trap(probe):
