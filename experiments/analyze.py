@@ -4,7 +4,7 @@
     python -m experiments.analyze confirm [STUDY=docs/data/results/study] [OUT=<STUDY>/levers_confirm]
     python -m experiments.analyze power [STUDY=docs/data/results/study] [DELTA=0.05]
     python -m experiments.analyze choose SWEEP=docs/data/results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
-    python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [OUT=<SWEEP>]
+    python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [ON=procedural_maze:test] [OUT=<SWEEP>]
     python -m experiments.analyze screen SWEEP=docs/data/results/study/levers [PAIR_WITH=td3] [OUT=<SWEEP>]
 
 family   the pre-registered family of primary comparisons (irm_nav/evaluation/family.py) on
@@ -21,6 +21,8 @@ choose   a choice, read from the validation pairs only: the cells of SWEEP ranke
 reread   an exploratory reading of a finished sweep's test pairs: every learner's paired test
          against the PAIR_WITH cell on SR and detour timeouts, Holm-corrected as one family,
          with the TOST of the pre-registered margins; writes reread.json and reread.md
+         (ON=<an EVAL_SCENES spec of the sweep>: the same tests on that scene's test pairs,
+         for example the held-out mazes; writes reread_on_<spec>.json and .md)
 screen   reread's tests on the validation pairs of a sweep that makes a choice (SETS=validation);
          writes screen.json and screen.md
 """
@@ -48,7 +50,8 @@ COMMAND = cli.Command(
     options={"STUDY": cli.Option("the study's folder of sweeps (default docs/data/results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
              "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
              "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family and reread write"),
-             "PAIR_WITH": cli.Option("reread: the reference, a cell id or a method (its cell without fields; default td3)")},
+             "PAIR_WITH": cli.Option("reread: the reference, a cell id or a method (its cell without fields; default td3)"),
+             "ON": cli.Option("reread: an EVAL_SCENES spec the sweep also tested on, read instead of its own scene")},
     flags={"--family": "the pre-registered family", "--confirm": "the detour levers' confirmatory family", "--power": "the pilot's power analysis", "--choose": "a choice on validation pairs",
            "--reread": "a sweep's paired tests, Holm-corrected (exploratory)", "--screen": "reread's tests on the validation pairs (a choice)"},
 )
@@ -112,15 +115,16 @@ def power(study: Path, delta: float) -> dict:
     return out
 
 
-def reread(folder: Path, pair_with: str = "td3", pairs: str = "test") -> dict:
+def reread(folder: Path, pair_with: str = "td3", pairs: str = "test", on: str | None = None) -> dict:
     """Every learner cell of a sweep against the `pair_with` cell (a cell's id, or a method:
-    its cell without fields), on the test pairs, by `family.reread` (one Holm family)."""
+    its cell without fields), on the test pairs (`on`: those of an EVAL_SCENES spec), by
+    `family.reread` (one Holm family)."""
     cells = [c for c in cells_of(folder) if not c.get("reference_policy")]
     references = [c for c in cells if c["id"] == pair_with] or [c for c in cells if c["method"] == pair_with and not c["values"]]
     if len(references) != 1:
         raise ConfigError(f"PAIR_WITH={pair_with!r} names {len(references)} cells of {folder}; choose one of: "
                           f"{', '.join(sorted(c['id'] for c in cells))}")
-    return family.reread(cells, references[0], pairs=pairs)
+    return family.reread(cells, references[0], pairs=pairs, on=on)
 
 
 def main(argv: list[str]):
@@ -155,11 +159,13 @@ def main(argv: list[str]):
             if "SWEEP" not in o:
                 raise ConfigError(f"{which[0]} needs SWEEP=<a sweep folder>")
             sweep = Path(o["SWEEP"])
-            result = reread(sweep, o.get("PAIR_WITH", "td3"), "test" if which == ["reread"] else "validation")
+            on = o.get("ON")
+            result = reread(sweep, o.get("PAIR_WITH", "td3"), "test" if which == ["reread"] else "validation", on)
             folder = Path(o.get("OUT", sweep))
-            records.write_json(folder / f"{which[0]}.json", {**result, "versions": records.versions()})
+            name = which[0] if on is None else f"{which[0]}_on_{on.replace(':', '_')}"
+            records.write_json(folder / f"{name}.json", {**result, "versions": records.versions()})
             text = family.markdown(result)
-            records.write_text(folder / f"{which[0]}.md", text)
+            records.write_text(folder / f"{name}.md", text)
             print(text)
             return result
         raise ConfigError(f"give one of: {', '.join(MODES)}")

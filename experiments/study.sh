@@ -27,6 +27,10 @@
 #       her       hindsight relabelling beside the bonus on the family's sparse sweep: td3 with one-step
 #                 targets, alone and with agent.hindsight=16, next to the family's td3 and irm_td3
 #                 (exploratory; `python -m experiments.analyze reread SWEEP=<OUT>/sparse`)
+#       heldout   generalisation: td3, irm_td3 and the confirmed arm trained on procedural_maze's 200
+#                 training mazes (dense) and tested on its 50 held-out ones, the teacher's goal cells
+#                 0.5 m (its fields 1.5 GB); `python -m experiments.analyze reread
+#                 SWEEP=<OUT>/heldout ON=procedural_maze:test`
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
 #   OUT=folder (default docs/data/results/study), BUDGET_S=s (start no program after s seconds; rerun the
 #   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
@@ -34,7 +38,7 @@
 #   (the pair draws chosen by the pilot, for every part after it); each defaults to the choice saved in
 #   OUT/choices.json (python -m experiments.run_study writes it), else to share 0.1, no variant, episode.
 set -eu
-part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|confirm|her}
+part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|confirm|her|heldout}
 out=${OUT:-docs/data/results/study}
 py=${PYTHON:-python3}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
@@ -81,8 +85,12 @@ case $part in
     sweep NAME=trap STEPS=100000 SEEDS=${2:-$seeds} SCENES=trap_probe REWARDS=sparse METHODS="td3,irm_td3:$bonus,td3:$t=50000" PAIR_WITH=td3 ;;
   her)
     sweep NAME=sparse STEPS=240000 SEEDS=${2:-$seeds} REWARDS=sparse METHODS="td3,irm_td3:$bonus,td3:agent.n_step=1,td3:agent.n_step=1;agent.hindsight=16" PAIR_WITH=td3 ;;
+  heldout)
+    t="privileged.teacher=1;privileged.teacher_steps=120000;privileged.resolution=0.5;privileged.table_mb=2048"
+    sweep NAME=heldout STEPS=240000 SEEDS=${2:-$seeds} SCENES=procedural_maze REWARDS=dense EVAL_SCENES=procedural_maze:test \
+      METHODS="td3,irm_td3:$bonus,td3:$t" PAIR_WITH=td3 ;;
   reference)
     sweep NAME=reference METHODS=planner,dwa,random REWARDS=dense SEEDS=5 SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze,trap_probe \
       EVAL_SCENES=procedural_maze:test ;;
-  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference, levers, confirm or her" >&2; exit 2 ;;
+  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference, levers, confirm, her or heldout" >&2; exit 2 ;;
 esac

@@ -143,3 +143,32 @@ def test_the_levers_family_reads_the_teacher_arm_against_td3_and_irm_td3(tmp_pat
         analyze.main(["confirm", f"STUDY={tmp_path}"])
     err = capsys.readouterr().err.strip()
     assert "0 cells of irm_td3 on static_maze (dense); the family needs one" in err and "\n" not in err
+
+
+def test_reread_on_another_scene_reads_the_policies_tested_there(tmp_path, capsys):
+    import json
+
+    from experiments import analyze
+
+    cells = [c for c in study(gap=0.0) if (c["scene"], c["reward_mode"]) == ("static_maze", "dense")][:3]
+    rng = np.random.default_rng(3)
+    held_out = {}
+    for i, c in enumerate(cells):  # on the held-out mazes irm_td3 (the third) is 20 points ahead, its own scene level
+        sr = np.clip(rng.uniform(0.4, 0.6, 12) + (0.2 if i == 2 else 0.0), 0, 1)
+        held_out[c["method"]] = sr
+        c["other_scenes"] = {"procedural_maze:test": [{"success_rate": float(s), "detour": {"timeouts": 50}} for s in sr]}
+    (tmp_path / "cells").mkdir()
+    for c in cells:
+        (tmp_path / "cells" / f"{c['id']}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+    result = analyze.main(["reread", f"SWEEP={tmp_path}", "ON=procedural_maze:test"])
+    assert result["on"] == "procedural_maze:test" and (tmp_path / "reread_on_procedural_maze_test.md").is_file()
+    row = [r for r in result["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]
+    assert row["mean_a"] == pytest.approx(held_out["irm_td3"].mean()) and row["mean_b"] == pytest.approx(held_out["td3"].mean())
+    assert row["p"] == pytest.approx(stats.paired_t(held_out["irm_td3"], held_out["td3"]).p) and row["verdict"] == "differs"
+    own = analyze.main(["reread", f"SWEEP={tmp_path}"])  # the sweep's own scene: level
+    assert [r for r in own["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]["verdict"] != "differs"
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        analyze.main(["reread", f"SWEEP={tmp_path}", "ON=random_boxes"])
+    err = capsys.readouterr().err.strip()
+    assert "was not tested on 'random_boxes'; it was on: procedural_maze:test" in err and "\n" not in err

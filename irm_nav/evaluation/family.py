@@ -64,8 +64,10 @@ LEVER_OUTCOMES = ("dense SR", "dense detour timeouts", "trap seeds that learn")
 LEVERS = tuple((TEACHER, b, outcome) for outcome in OUTCOMES if outcome.name in LEVER_OUTCOMES for b in ("td3", "irm_td3"))
 
 
-def seed_values(cell: dict, figure: str, pairs: str = "test") -> dict[int, float]:
-    """seed -> the figure on the cell's test pairs (or, for a screen that makes a choice, its validation pairs)."""
+def seed_values(cell: dict, figure: str, pairs: str = "test", on: str | None = None) -> dict[int, float]:
+    """seed -> the figure on the cell's test pairs (or, for a screen that makes a choice, its
+    validation pairs); `on`: an EVAL_SCENES spec the sweep also tested the cell's policies on
+    (for example procedural_maze:test, the held-out mazes), whose figures are of the same set."""
     if pairs == "validation":
         per_seed = cell["validation"]["per_seed"] if "validation" in cell else cell["per_seed"] if cell.get("pair_set") == "validation" else None
         if per_seed is None:
@@ -74,6 +76,13 @@ def seed_values(cell: dict, figure: str, pairs: str = "test") -> dict[int, float
         raise CellError(f"cell {cell['id']} holds {cell['pair_set']} figures; the analysis reads the test pairs")
     else:
         per_seed = cell["per_seed"]
+    if on is not None:
+        if pairs == "validation":
+            raise CellError("a screen reads the sweep's own scene; the other scenes hold the test pairs' figures")
+        scenes = cell.get("other_scenes") or {}
+        if on not in scenes:
+            raise CellError(f"cell {cell['id']} was not tested on {on!r}; it was on: {', '.join(scenes) or 'no other scene'}")
+        per_seed = scenes[on]
     out = {}
     for seed, summary in zip(cell["seeds"], per_seed):
         if figure == "learned":
@@ -110,26 +119,31 @@ def analyse(cells: list[dict], alpha: float = ALPHA, tests=PRIMARY, title: str =
     return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha), "title": title}
 
 
-def reread(cells: list[dict], reference: dict, alpha: float = ALPHA, pairs: str = "test") -> dict:
+def reread(cells: list[dict], reference: dict, alpha: float = ALPHA, pairs: str = "test", on: str | None = None) -> dict:
     """An exploratory reading of one setting's cells (a finished sweep): every other learner
     of the reference's scene and reward against `reference` on SR and on detour timeouts (the
     trap probe: its seeds that learn), one Holm family over all of them, TOST with the
     pre-registered margins. pairs="validation": the same tests on the validation pairs, a
-    screen that makes a choice (it never reads the test pairs)."""
-    scene, reward_mode = reference["scene"], reference["reward_mode"]
+    screen that makes a choice (it never reads the test pairs). `on`: the same tests on an
+    EVAL_SCENES spec the cells were also tested on (`seed_values`)."""
+    reward_mode = reference["reward_mode"]
+    scene = reference["scene"] if on is None else on.split(":")[0]
     sr = Outcome("SR", scene, reward_mode, "success_rate", 0.05, "paired_t")
     second = (Outcome("trap seeds that learn", scene, reward_mode, "learned", None, "mcnemar") if scene == "trap_probe"
               else Outcome("detour timeouts", scene, reward_mode, "detour_timeouts", 16.0, "paired_t"))
     outcomes = (sr, second)
     others = [c for c in cells if c is not reference and not c.get("reference_policy")
               and (c["scene"], c["reward_mode"]) == (reference["scene"], reference["reward_mode"])]
-    rows = [_test(c, reference, o, f"{c['id']} - {reference['id']}", alpha, pairs) for o in outcomes for c in others]
+    rows = [_test(c, reference, o, f"{c['id']} - {reference['id']}", alpha, pairs, on) for o in outcomes for c in others]
     title = "Exploratory reading" if pairs == "test" else "Screen on the validation pairs (a choice; exploratory)"
-    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha), "title": title, "pairs": pairs}
+    if on is not None:
+        title += f", the policies tested on {on}"
+    return {"alpha": alpha, "family_size": len(rows), "learned_threshold": LEARNED, "tests": _correct(rows, alpha), "title": title, "pairs": pairs,
+            "on": on}
 
 
-def _test(cell_a: dict, cell_b: dict, outcome: Outcome, comparison: str, alpha: float, pairs: str = "test") -> dict:
-    x, y = seed_values(cell_a, outcome.figure, pairs), seed_values(cell_b, outcome.figure, pairs)
+def _test(cell_a: dict, cell_b: dict, outcome: Outcome, comparison: str, alpha: float, pairs: str = "test", on: str | None = None) -> dict:
+    x, y = seed_values(cell_a, outcome.figure, pairs, on), seed_values(cell_b, outcome.figure, pairs, on)
     seeds = sorted(set(x) & set(y))
     xa, ya = np.array([x[s] for s in seeds]), np.array([y[s] for s in seeds])
     row = {"comparison": comparison, "outcome": outcome.name, "seeds": len(seeds), "mean_a": float(np.mean(xa)), "mean_b": float(np.mean(ya))}
