@@ -6,6 +6,7 @@ import functools
 import json
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import NamedTuple
 
@@ -16,7 +17,7 @@ import pytest
 from jax import numpy as jp
 from mujoco import mjx
 
-from irm_nav import envs
+from irm_nav import envs, records
 from experiments import sweep
 from irm_nav.training.config import TrainConfig, make_config, run_name
 from irm_nav.training.loop import run
@@ -45,6 +46,42 @@ SHARED_RUNS = ("small_sweep", "tiny_run")
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: a training run, a sweep or a subprocess; `make test-fast` leaves these out")
+    if os.environ.get("IRM_NAV_TEST_PHASES"):
+        config.pluginmanager.register(JaxPhases(Path(os.environ["IRM_NAV_TEST_PHASES"])), "irm_nav_jax_phases")
+
+
+class JaxPhases:
+    """IRM_NAV_TEST_PHASES=<folder>: where each test's time goes, from JAX's own monitoring
+    events (tracing, lowering to MLIR, compiling, which holds loading from the cache; the
+    rest is running and Python), and which functions were traced how often; one JSON per
+    worker, summed up by `python -m tests.phases <folder>`."""
+
+    EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace", "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+              "/jax/core/compile/backend_compile_duration": "compile", "/jax/compilation_cache/cache_retrieval_time_sec": "cache_load"}
+
+    def __init__(self, folder: Path):
+        self.folder, self.tests, self.now, self.traced = folder, {}, {}, {}
+        jax.monitoring.register_event_duration_secs_listener(self._event)
+
+    def _event(self, event, duration, **kwargs):
+        phase = self.EVENTS.get(event)
+        if phase:
+            self.now[phase] = self.now.get(phase, 0.0) + duration
+            if phase == "trace":
+                seconds, count = self.traced.get(kwargs.get("fun_name", "?"), (0.0, 0))
+                self.traced[kwargs.get("fun_name", "?")] = (seconds + duration, count + 1)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(self, item, nextitem):
+        self.now, start = {}, time.perf_counter()
+        yield
+        self.tests[item.nodeid] = {"total": time.perf_counter() - start, **self.now}
+
+    def pytest_sessionfinish(self, session):
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        if self.tests:
+            traced = {name: {"seconds": s, "traces": n} for name, (s, n) in sorted(self.traced.items(), key=lambda kv: -kv[1][0])}
+            records.write_json(self.folder / f"{worker}.json", {"tests": self.tests, "traced": traced})
 
 
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
