@@ -78,7 +78,7 @@ def seed_values(cell: dict, figure: str, pairs: str = "test", on: str | None = N
         per_seed = cell["per_seed"]
     if on is not None:
         if pairs == "validation":
-            raise CellError("a screen reads the sweep's own scene; the other scenes hold the test pairs' figures")
+            raise CellError("ON= is for reread (the test pairs); a screen reads the validation pairs of the sweep's own scene")
         scenes = cell.get("other_scenes") or {}
         if on not in scenes:
             raise CellError(f"cell {cell['id']} was not tested on {on!r}; it was on: {', '.join(scenes) or 'no other scene'}")
