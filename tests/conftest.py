@@ -68,8 +68,9 @@ class JaxPhases:
         if phase:
             self.now[phase] = self.now.get(phase, 0.0) + duration
             if phase == "trace":
-                seconds, count = self.traced.get(kwargs.get("fun_name", "?"), (0.0, 0))
-                self.traced[kwargs.get("fun_name", "?")] = (seconds + duration, count + 1)
+                name = kwargs.get("fun_name", "?")
+                seconds, count = self.traced.get(name, (0.0, 0))
+                self.traced[name] = (seconds + duration, count + 1)
 
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(self, item, nextitem):

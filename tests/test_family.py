@@ -1,6 +1,8 @@
 """The pre-registered family on hand-made cells: the right cells, the tests' figures against
 the statistics' closed forms, Holm over the 15 tests, and the verdict words."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -27,6 +29,25 @@ def study(gap: float, n: int = 12, seed: int = 0):
     # a Table 1 arm beside td3 must not be taken for it
     cells.append(cell("td3", "static_maze", "dense", [0.0] * n, values={"agent.policy_delay": "1"}))
     return cells
+
+
+def write_cells(folder, cells):
+    """The cells as a sweep leaves them: one JSON per cell under folder/cells."""
+    (folder / "cells").mkdir(parents=True, exist_ok=True)
+    for c in cells:
+        (folder / "cells" / f"{c['id']}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+
+
+def one_line_error(capsys, argv) -> str:
+    """What `python -m experiments.analyze argv` prints when it stops on bad input: one line, no traceback."""
+    from experiments import analyze
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        analyze.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err
+    return err
 
 
 def test_the_family_has_fifteen_tests_and_reads_the_primary_arms():
@@ -62,16 +83,12 @@ def test_the_family_refuses_validation_figures():
 
 
 def test_reread_holds_every_learner_of_the_setting_against_the_reference_in_one_family(tmp_path):
-    import json
-
     from experiments import analyze
 
     cells = [c for c in study(gap=0.10) if (c["scene"], c["reward_mode"]) == ("static_maze", "dense")]
     cells[-1]["id"] += "-agent.policy_delay=1"
     cells.append({**cell("planner", "static_maze", "dense", [0.99]), "reference_policy": True})
-    (tmp_path / "cells").mkdir()
-    for c in cells:
-        (tmp_path / "cells" / f"{c['id']}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+    write_cells(tmp_path, cells)
     result = analyze.main(["reread", f"SWEEP={tmp_path}"])
     # three learners beside td3 (icm, irm, the policy-delay arm) x (SR, detour timeouts); the planner is no learner
     assert result["family_size"] == 6 and (tmp_path / "reread.md").is_file()
@@ -87,32 +104,22 @@ def test_reread_holds_every_learner_of_the_setting_against_the_reference_in_one_
 
 
 def test_a_screen_reads_the_validation_pairs_and_never_the_test_pairs(tmp_path, capsys):
-    import json
-
     from experiments import analyze
 
     cells = [c for c in study(gap=0.10) if (c["scene"], c["reward_mode"]) == ("static_maze", "dense")][:3]
     for c in cells:  # a validation-only sweep's cells (SETS=validation) hold their validation figures as per_seed
         c["pair_set"] = "validation"
-    (tmp_path / "cells").mkdir()
-    for c in cells:
-        (tmp_path / "cells" / f"{c['id']}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+    write_cells(tmp_path, cells)
     result = analyze.main(["screen", f"SWEEP={tmp_path}"])
     assert result["pairs"] == "validation" and result["family_size"] == 4 and (tmp_path / "screen.md").is_file()
     assert "validation pairs" in (tmp_path / "screen.md").read_text()
     td3, irm = (family.seed_values(c, "success_rate", "validation") for c in (cells[0], cells[2]))
     row = [r for r in result["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]
     assert row["p"] == pytest.approx(stats.paired_t(list(irm.values()), list(td3.values())).p)
-    capsys.readouterr()
-    with pytest.raises(SystemExit):
-        analyze.main(["reread", f"SWEEP={tmp_path}"])
-    err = capsys.readouterr().err.strip()
-    assert "holds validation figures; the analysis reads the test pairs" in err and "\n" not in err
+    assert "holds validation figures; the analysis reads the test pairs" in one_line_error(capsys, ["reread", f"SWEEP={tmp_path}"])
 
 
 def test_the_levers_family_reads_the_teacher_arm_against_td3_and_irm_td3(tmp_path, capsys):
-    import json
-
     from experiments import analyze
 
     n = 12
@@ -138,16 +145,10 @@ def test_the_levers_family_reads_the_teacher_arm_against_td3_and_irm_td3(tmp_pat
     assert by["td3+teacher - td3", "trap seeds that learn"]["p"] == 1.0  # the same seeds learn
     for path in (tmp_path / "dense" / "cells").glob("*irm_td3*"):  # a family's cell not run yet: one line, no traceback
         path.unlink()
-    capsys.readouterr()
-    with pytest.raises(SystemExit):
-        analyze.main(["confirm", f"STUDY={tmp_path}"])
-    err = capsys.readouterr().err.strip()
-    assert "0 cells of irm_td3 on static_maze (dense); the family needs one" in err and "\n" not in err
+    assert "0 cells of irm_td3 on static_maze (dense); the family needs one" in one_line_error(capsys, ["confirm", f"STUDY={tmp_path}"])
 
 
 def test_reread_on_another_scene_reads_the_policies_tested_there(tmp_path, capsys):
-    import json
-
     from experiments import analyze
 
     cells = [c for c in study(gap=0.0) if (c["scene"], c["reward_mode"]) == ("static_maze", "dense")][:3]
@@ -157,9 +158,7 @@ def test_reread_on_another_scene_reads_the_policies_tested_there(tmp_path, capsy
         sr = np.clip(rng.uniform(0.4, 0.6, 12) + (0.2 if i == 2 else 0.0), 0, 1)
         held_out[c["method"]] = sr
         c["other_scenes"] = {"procedural_maze:test": [{"success_rate": float(s), "detour": {"timeouts": 50}} for s in sr]}
-    (tmp_path / "cells").mkdir()
-    for c in cells:
-        (tmp_path / "cells" / f"{c['id']}.json").write_text(json.dumps(c, default=lambda v: v.item()))
+    write_cells(tmp_path, cells)
     result = analyze.main(["reread", f"SWEEP={tmp_path}", "ON=procedural_maze:test"])
     assert result["on"] == "procedural_maze:test" and (tmp_path / "reread_on_procedural_maze_test.md").is_file()
     row = [r for r in result["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]
@@ -167,8 +166,5 @@ def test_reread_on_another_scene_reads_the_policies_tested_there(tmp_path, capsy
     assert row["p"] == pytest.approx(stats.paired_t(held_out["irm_td3"], held_out["td3"]).p) and row["verdict"] == "differs"
     own = analyze.main(["reread", f"SWEEP={tmp_path}"])  # the sweep's own scene: level
     assert [r for r in own["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]["verdict"] != "differs"
-    capsys.readouterr()
-    with pytest.raises(SystemExit):
-        analyze.main(["reread", f"SWEEP={tmp_path}", "ON=random_boxes"])
-    err = capsys.readouterr().err.strip()
-    assert "was not tested on 'random_boxes'; it was on: procedural_maze:test" in err and "\n" not in err
+    err = one_line_error(capsys, ["reread", f"SWEEP={tmp_path}", "ON=random_boxes"])
+    assert "was not tested on 'random_boxes'; it was on: procedural_maze:test" in err
