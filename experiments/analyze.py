@@ -4,7 +4,7 @@
     python -m experiments.analyze confirm [STUDY=docs/data/results/study] [OUT=<STUDY>/levers_confirm]
     python -m experiments.analyze power [STUDY=docs/data/results/study] [DELTA=0.05]
     python -m experiments.analyze choose SWEEP=docs/data/results/study/e1 [BY=success_rate] [FIELD=intrinsic.share]
-    python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [ON=procedural_maze:test] [OUT=<SWEEP>]
+    python -m experiments.analyze reread SWEEP=docs/data/results/table1_cpu [PAIR_WITH=td3] [ARMS=ddpg,sac] [ON=procedural_maze:test] [OUT=<SWEEP>] [NAME=reread]
     python -m experiments.analyze screen SWEEP=docs/data/results/study/levers [PAIR_WITH=td3] [OUT=<SWEEP>]
 
 family   the pre-registered family of primary comparisons (irm_nav/evaluation/family.py) on
@@ -22,7 +22,9 @@ reread   an exploratory reading of a finished sweep's test pairs: every learner'
          against the PAIR_WITH cell on SR and detour timeouts, Holm-corrected as one family,
          with the TOST of the pre-registered margins; writes reread.json and reread.md
          (ON=<an EVAL_SCENES spec of the sweep>: the same tests on that scene's test pairs,
-         for example the held-out mazes; writes reread_on_<spec>.json and .md)
+         for example the held-out mazes; writes reread_on_<spec>.json and .md; ARMS=<ids or
+         methods>: only those cells, for a reading that leaves out the arms of a pre-registered
+         family; NAME=<stem>: the files' name, for several readings of one sweep)
 screen   reread's tests on the validation pairs of a sweep that makes a choice (SETS=validation);
          writes screen.json and screen.md
 """
@@ -45,13 +47,15 @@ FAMILIES = {  # mode -> (the study's sweeps it reads, its tests, its title, its 
 }
 MODES = ("family", "confirm", "power", "choose", "reread", "screen")
 COMMAND = cli.Command(
-    usage="python -m experiments.analyze family|confirm|power|choose|reread|screen [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [OUT=...]",
+    usage="python -m experiments.analyze family|confirm|power|choose|reread|screen [STUDY=docs/data/results/study] [SWEEP=...] [BY=success_rate] [DELTA=0.05] [PAIR_WITH=td3] [ARMS=...] [ON=...] [OUT=...] [NAME=...]",
     doc=__doc__,
     options={"STUDY": cli.Option("the study's folder of sweeps (default docs/data/results/study)"), "SWEEP": cli.Option("choose: a sweep folder"),
              "BY": cli.Option("choose: the figure to rank by (default success_rate)"), "FIELD": cli.Option("choose: the field the cells differ in"),
              "DELTA": cli.Option("power: the paired difference to detect (default 0.05)"), "OUT": cli.Option("where family and reread write"),
              "PAIR_WITH": cli.Option("reread: the reference, a cell id or a method (its cell without fields; default td3)"),
-             "ON": cli.Option("reread: an EVAL_SCENES spec the sweep also tested on, read instead of its own scene")},
+             "ON": cli.Option("reread: an EVAL_SCENES spec the sweep also tested on, read instead of its own scene"),
+             "ARMS": cli.Option("reread, screen: the cells read against PAIR_WITH, comma-separated ids or methods (default: every learner)"),
+             "NAME": cli.Option("reread, screen: the stem of the files written (default reread, screen, reread_on_<ON>)")},
     flags={"--family": "the pre-registered family", "--confirm": "the detour levers' confirmatory family", "--power": "the pilot's power analysis", "--choose": "a choice on validation pairs",
            "--reread": "a sweep's paired tests, Holm-corrected (exploratory)", "--screen": "reread's tests on the validation pairs (a choice)"},
 )
@@ -115,16 +119,24 @@ def power(study: Path, delta: float) -> dict:
     return out
 
 
-def reread(folder: Path, pair_with: str = "td3", pairs: str = "test", on: str | None = None) -> dict:
-    """Every learner cell of a sweep against the `pair_with` cell (a cell's id, or a method:
-    its cell without fields), on the test pairs (`on`: those of an EVAL_SCENES spec), by
-    `family.reread` (one Holm family)."""
+def reread(folder: Path, pair_with: str = "td3", pairs: str = "test", on: str | None = None, arms: list[str] | None = None) -> dict:
+    """Every learner cell of a sweep (`arms`: only those named) against the `pair_with` cell,
+    each named by a cell's id or a method (its cell without fields), on the test pairs (`on`:
+    those of an EVAL_SCENES spec), by `family.reread` (one Holm family)."""
     cells = [c for c in cells_of(folder) if not c.get("reference_policy")]
-    references = [c for c in cells if c["id"] == pair_with] or [c for c in cells if c["method"] == pair_with and not c["values"]]
-    if len(references) != 1:
-        raise ConfigError(f"PAIR_WITH={pair_with!r} names {len(references)} cells of {folder}; choose one of: "
-                          f"{', '.join(sorted(c['id'] for c in cells))}")
-    return family.reread(cells, references[0], pairs=pairs, on=on)
+    reference = named(cells, pair_with, folder, "PAIR_WITH")
+    if arms is not None:
+        chosen = [named(cells, a, folder, "ARMS") for a in arms]
+        cells = [reference] + [c for c in chosen if c is not reference]
+    return family.reread(cells, reference, pairs=pairs, on=on)
+
+
+def named(cells: list[dict], name: str, folder: Path, option: str) -> dict:
+    """The one cell that `name` names: its id, else its method with no fields."""
+    found = [c for c in cells if c["id"] == name] or [c for c in cells if c["method"] == name and not c["values"]]
+    if len(found) != 1:
+        raise ConfigError(f"{option}: {name!r} names {len(found)} cells of {folder}; choose from: {', '.join(sorted(c['id'] for c in cells))}")
+    return found[0]
 
 
 def main(argv: list[str]):
@@ -160,9 +172,10 @@ def main(argv: list[str]):
                 raise ConfigError(f"{which[0]} needs SWEEP=<a sweep folder>")
             sweep = Path(o["SWEEP"])
             on = o.get("ON")
-            result = reread(sweep, o.get("PAIR_WITH", "td3"), "test" if which == ["reread"] else "validation", on)
+            arms = [a for a in o["ARMS"].split(",") if a] if "ARMS" in o else None
+            result = reread(sweep, o.get("PAIR_WITH", "td3"), "test" if which == ["reread"] else "validation", on, arms)
             folder = Path(o.get("OUT", sweep))
-            name = which[0] if on is None else f"{which[0]}_on_{on.replace(':', '_')}"
+            name = o.get("NAME") or (which[0] if on is None else f"{which[0]}_on_{on.replace(':', '_')}")
             records.write_json(folder / f"{name}.json", {**result, "versions": records.versions()})
             text = family.markdown(result)
             records.write_text(folder / f"{name}.md", text)

@@ -168,3 +168,20 @@ def test_reread_on_another_scene_reads_the_policies_tested_there(tmp_path, capsy
     assert [r for r in own["tests"] if r["comparison"].startswith(cells[2]["id"]) and r["outcome"] == "SR"][0]["verdict"] != "differs"
     err = one_line_error(capsys, ["reread", f"SWEEP={tmp_path}", "ON=random_boxes"])
     assert "was not tested on 'random_boxes'; it was on: procedural_maze:test" in err
+
+
+def test_reread_of_named_arms_reads_only_them_and_names_its_files(tmp_path, capsys):
+    from experiments import analyze
+
+    cells = [c for c in study(gap=0.10) if (c["scene"], c["reward_mode"]) == ("static_maze", "dense")]
+    cells[-1]["id"] += "-agent.policy_delay=1"
+    write_cells(tmp_path, cells)
+    delay = cells[-1]["id"]
+    result = analyze.main(["reread", f"SWEEP={tmp_path}", f"ARMS=icm_td3,{delay}", "NAME=exploratory"])
+    # two arms beside td3 x (SR, detour timeouts); irm_td3 is left out, and Holm's m is 4, not 6
+    assert result["family_size"] == 4 and (tmp_path / "exploratory.md").is_file() and not (tmp_path / "reread.md").exists()
+    assert not any(r["comparison"].startswith(cells[2]["id"]) for r in result["tests"])
+    smallest = min(result["tests"], key=lambda r: r["p"])
+    assert smallest["p_holm"] == pytest.approx(min(1.0, 4 * smallest["p"]))
+    err = one_line_error(capsys, ["reread", f"SWEEP={tmp_path}", "ARMS=ddpg"])
+    assert "ARMS: 'ddpg' names 0 cells" in err and delay in err
