@@ -9,7 +9,7 @@
 #   DRAWS, SHARE, VARIANT as study.sh takes them), for parts another machine does not run
 set -u
 out=${1:?OUT}; archive=${2:-}; limit=${3:-480}
-work=/tmp/gpu_study; mkdir -p "$work" "$out"
+work=/tmp/gpu_study; rm -rf "$work"; mkdir -p "$work" "$out"  # what earlier calls added travels in the archive only
 [ -d docs/data/results/study ] && mkdir -p "$work/study" && cp -r docs/data/results/study/. "$work/study/"  # the committed cells
 touch "$work/.committed"; sleep 1  # files newer than this mark are what the calls added
 [ -n "$archive" ] && [ -f "$archive" ] && tar xzf "$archive" -C "$work" --touch
