@@ -6,7 +6,8 @@
 # archive stays small (saved cells are skipped on the next call, so calls add up to the study).
 #   experiments/gpu_study.sh OUT [ARCHIVE_IN] [LIMIT_S]
 #   PARTS="variants e1" experiments/gpu_study.sh ...   study.sh's parts in that order instead (with
-#   DRAWS, SHARE, VARIANT as study.sh takes them), for parts another machine does not run
+#   DRAWS, SHARE, VARIANT as study.sh takes them), for parts another machine does not run; they save
+#   cells only (the GPU image lacks rliable): `study.sh PART` with REPORT=1 writes the outputs here
 set -u
 out=${1:?OUT}; archive=${2:-}; limit=${3:-480}
 work=/tmp/gpu_study; rm -rf "$work"; mkdir -p "$work" "$out"  # what earlier calls added travels in the archive only
@@ -19,7 +20,7 @@ if [ -n "${PARTS:-}" ]; then
   end=$(( $(date +%s) + limit ))
   for part in $PARTS; do
     left=$(( end - $(date +%s) )); [ "$left" -le 10 ] && break
-    OUT="$work/study" PYTHON=python3 timeout "$left" bash experiments/study.sh "$part" >> "$work/run_study.log" 2>&1
+    OUT="$work/study" PYTHON=python3 CELLS_ONLY=1 timeout "$left" bash experiments/study.sh "$part" >> "$work/run_study.log" 2>&1
     echo "$part exit $?" >> "$work/run_study.log"
   done
 else

@@ -33,7 +33,8 @@
 #                 SWEEP=<OUT>/heldout ON=procedural_maze:test`
 #     SEEDS       seeds per cell (default: the part's, from docs/RESULTS.md's power analysis)
 #   OUT=folder (default docs/data/results/study), BUDGET_S=s (start no program after s seconds; rerun the
-#   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only),
+#   same command to go on: saved cells are skipped), REPORT=1 (rewrite the outputs only), CELLS_ONLY=1
+#   (save the cells, no outputs: a machine without rliable or matplotlib),
 #   SHARE=s VARIANT="..." (the bonus chosen on validation, for e1, dense, sparse, trap), DRAWS=episode|time
 #   (the pair draws chosen by the pilot, for every part after it); each defaults to the choice saved in
 #   OUT/choices.json (python -m experiments.run_study writes it), else to share 0.1, no variant, episode.
@@ -41,7 +42,7 @@ set -eu
 part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|confirm|her|heldout}
 out=${OUT:-docs/data/results/study}
 py=${PYTHON:-python3}
-extra=(); [ -n "${REPORT:-}" ] && extra=(--report)
+extra=(); [ -n "${REPORT:-}" ] && extra=(--report); [ -n "${CELLS_ONLY:-}" ] && extra+=(--cells-only)
 chosen() { if [ -f "$out/choices.json" ]; then "$py" -c "import json, sys; v = json.load(open(sys.argv[1])).get(sys.argv[2]); print('' if v is None else v)" "$out/choices.json" "$1"; fi; }
 share=${SHARE:-$(chosen share)}; share=${share:-0.1}
 variant=${VARIANT-$(chosen variant)}  # e.g. "intrinsic.centred=true"

@@ -30,7 +30,7 @@ from irm_nav.sweep.plan import QUICK, SweepConfig, method_choices, plan
 from irm_nav.training.config import TrainConfig
 
 COMMAND = cli.Command(
-    usage="python -m experiments.sweep [--quick] [--report] [NAME=table1] [METHODS=...] [SEEDS=5] [field=value|value ...] [--ray [ADDRESS]]",
+    usage="python -m experiments.sweep [--quick] [--report] [--cells-only] [NAME=table1] [METHODS=...] [SEEDS=5] [field=value|value ...] [--ray [ADDRESS]]",
     doc=__doc__,
     options={
         "NAME": cli.Option("results go to OUT/NAME/ (default table1)"),
@@ -55,6 +55,7 @@ COMMAND = cli.Command(
         "SETS": cli.Option("the pair sets played after training: validation,test (default) or validation (a sweep that makes a choice)"),
     },
     flags={"--quick": "the smoke-run sizing (tiny networks, 2 seeds, dense reward)", "--report": "train nothing: the outputs of the saved cells",
+           "--cells-only": "save the cells, write no outputs (where rliable or matplotlib is missing; --report writes them later)",
            "--ray": "send each program to a Ray cluster (ADDRESS, or the one Ray finds)"},
     value_flags=("--ray",),
     fields=TrainConfig(),
@@ -72,7 +73,7 @@ def parse_args(argv: list[str]) -> tuple[SweepConfig, dict]:
     options = {OPTIONS[key]: value for key, value in parsed.options.items()}
     fields = tuple(f"{key}={value}" for key, value in parsed.fields.items())
     sweep = replace_checked(SweepConfig(), **{**(QUICK if quick else {}), **options}, quick=quick,
-                            report_only="--report" in parsed.flags, train_fields=fields)
+                            report_only="--report" in parsed.flags, cells_only="--cells-only" in parsed.flags, train_fields=fields)
     return sweep, parsed.flags
 
 

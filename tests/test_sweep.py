@@ -55,7 +55,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
         (["env.reward_mode=sparse"], "set env.reward_mode with REWARDS"),
         (["num_envs=8|0"], "num_envs must be >= 1, got 0"),
         (["env.max_steps=many"], "max_steps must be an integer, got 'many'"),
-        (["--fast"], "unknown flag --fast; valid flags: --quick, --report, --ray"),
+        (["--fast"], "unknown flag --fast; valid flags: --quick, --report, --cells-only, --ray"),
     ],
 )
 def test_bad_options_stop_before_compiling_with_one_line(argv, message, capsys):
@@ -155,6 +155,15 @@ def test_without_rliable_the_sweep_stops_before_training_and_says_why(tmp_path, 
     err = capsys.readouterr().err.strip()
     assert "the sweep's IQM intervals need rliable, which did not import (ModuleNotFoundError" in err and "pip install rliable==1.2.0" in err
     assert "\n" not in err and not (tmp_path / "quick").exists()
+
+
+def test_cells_only_trains_without_rliable_and_writes_no_outputs(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "rliable", None)  # as on the GPU image
+    monkeypatch.setattr(local, "compile_program", lambda config, cells, test_sets: "program")
+    monkeypatch.setattr(local, "run_program", lambda config, cells, compiled, label, progress=True: [])
+    result = local.run(sweep.parse_args(["--quick", "--cells-only", f"OUT={tmp_path}", "METHODS=td3"])[0], progress=False)
+    assert result["trained"] == ["static_maze-dense-td3"]
+    assert not list(tmp_path.rglob("table1.md")) and not list(tmp_path.rglob("summary.json"))
 
 
 @pytest.mark.slow

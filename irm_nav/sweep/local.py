@@ -25,7 +25,8 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
     the ids of the cells trained now, skipped (saved before) and left (budget, --report)."""
     from irm_nav.sweep import report
 
-    report.load_rliable()  # fail before training, not after it
+    if not sweep.cells_only:
+        report.load_rliable()  # fail before training, not after it
     programs = plan(sweep)
     t_start = time.perf_counter()
     todo, skipped = store.pending(sweep, programs)
@@ -57,7 +58,8 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
         print(f"--report: {len(left)} cells not trained yet: {', '.join(left)}")
     elif left:
         print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
-    from irm_nav.sweep import report  # matplotlib and rliable: only when writing
+    if not sweep.cells_only:
+        from irm_nav.sweep import report  # matplotlib and rliable: only when writing
 
-    report.write_outputs(sweep, programs, time.perf_counter() - t_start)
+        report.write_outputs(sweep, programs, time.perf_counter() - t_start)
     return {"trained": trained, "skipped": skipped, "left": left}

@@ -63,6 +63,7 @@ class SweepConfig:
     quick: bool = False  # the smoke-run sizing on the test preset
     preset: typing.Literal["gpu", "cpu"] = "gpu"  # gpu: GPU_SIZING on the gpu preset; cpu: the cpu preset as it is
     report_only: bool = False  # write the outputs of the saved cells, train nothing
+    cells_only: bool = False  # save the cells, write no outputs (a machine without rliable and matplotlib; --report writes them)
     devices: int = 0  # devices of this host a program uses (0: all)
     parallel: typing.Literal["seeds", "envs"] = "seeds"  # what is split over them: the runs, or each run's environments
     train_fields: tuple[str, ...] = ()  # "field=value" or "field=v1|v2" (a list: an axis of the grid), dotted names
