@@ -8,6 +8,8 @@
 #   PARTS="variants e1" experiments/gpu_study.sh ...   study.sh's parts in that order instead (with
 #   DRAWS, SHARE, VARIANT as study.sh takes them), for parts another machine does not run; they save
 #   cells only (the GPU image lacks rliable): `study.sh PART` with REPORT=1 writes the outputs here
+#   A call needs of docs/data only docs/data/results/study/choices.json (the choices the parts read):
+#   the rest may stay behind where the working tree would be over the device's size limit
 set -u
 out=${1:?OUT}; archive=${2:-}; limit=${3:-480}
 work=/tmp/gpu_study; rm -rf "$work"; mkdir -p "$work" "$out"  # what earlier calls added travels in the archive only
