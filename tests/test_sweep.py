@@ -56,6 +56,7 @@ def test_hyperparameter_lists_share_a_program_and_shape_changing_ones_do_not():
         (["num_envs=8|0"], "num_envs must be >= 1, got 0"),
         (["env.max_steps=many"], "max_steps must be an integer, got 'many'"),
         (["--fast"], "unknown flag --fast; valid flags: --quick, --report, --cells-only, --ray"),
+        (["--report", "--cells-only"], "--report and --cells-only exclude each other"),
     ],
 )
 def test_bad_options_stop_before_compiling_with_one_line(argv, message, capsys):

@@ -59,7 +59,5 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
     elif left:
         print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
     if not sweep.cells_only:
-        from irm_nav.sweep import report  # matplotlib and rliable: only when writing
-
         report.write_outputs(sweep, programs, time.perf_counter() - t_start)
     return {"trained": trained, "skipped": skipped, "left": left}

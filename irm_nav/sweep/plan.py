@@ -91,6 +91,7 @@ class SweepConfig:
         require(self.bootstrap_reps >= 100, f"bootstrap_reps must be >= 100, got {self.bootstrap_reps}")
         require(self.budget_s >= 0, f"budget_s must be >= 0, got {self.budget_s}")
         require(self.devices >= 0, f"devices must be >= 0 (0: all of this host's), got {self.devices}")
+        require(not (self.report_only and self.cells_only), "--report and --cells-only exclude each other: one writes only the outputs, the other none")
         method, _, values = self.pair_with.partition(":")
         algos = agents.names()
         require(method in algos, f"PAIR_WITH={self.pair_with!r}: unknown method {method!r}; choose one of: {', '.join(algos)}")

@@ -75,8 +75,6 @@ def run(sweep: SweepConfig, address: str | None = None) -> dict:
     if left:
         print(f"{len(left)} cells left; rerun the same command to train them")
     if not sweep.cells_only:
-        from irm_nav.sweep import report  # matplotlib and rliable: only when writing
-
         report.write_outputs(sweep, programs, time.perf_counter() - t_start)
     return {"trained": trained, "skipped": skipped, "left": left}
 
