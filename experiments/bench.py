@@ -388,8 +388,9 @@ def markdown(rows: list[dict]) -> str:
             share = "" if r["collect_share"] is None else f"{100 * r['collect_share']:.0f} %"
             collect = "" if r["collect_only_env_steps_per_s"] is None else f"{r['collect_only_env_steps_per_s'] / 1e6:.3f} M"
             util = "" if r["gpu_util_pct"] is None else f"{r['gpu_util_pct']:.0f} %"
+            batch = "" if r["batch_size"] is None else f"{r['batch_size']:,}"  # on-policy (a3c): no replay batch
             lines.append(
-                f"| {r['algo']}{' ' + r['variant'] if r.get('variant') else ''} | {r['batch']:,} | {r['batch_size']:,} | {r['env_steps_per_s'] / 1e6:.3f} M | "
+                f"| {r['algo']}{' ' + r['variant'] if r.get('variant') else ''} | {r['batch']:,} | {batch} | {r['env_steps_per_s'] / 1e6:.3f} M | "
                 f"{r['updates_per_s']:.0f} | {r.get('ms_per_update', float('nan')):.2f} | {collect} | {share} | {util} | {r['compile_s']} | {r.get('memory_mb', '')} |"
             )
     compile_rows = [r for r in rows if r["what"] == "compile"]

@@ -41,6 +41,16 @@ def test_the_memory_section_times_td3_with_and_without_memory(tmp_path, monkeypa
     assert "| td3 history 2 | 16 | 64 |" in (tmp_path / "bench.md").read_text()
 
 
+def test_the_train_table_shows_an_on_policy_row_without_a_replay_batch():
+    # a3c's row has no replay batch, no updates per step and no collect-only figure
+    common = {"what": "train", "variant": "", "batch": 4096, "env_steps_per_s": 2.5e6, "updates_per_s": 123.0, "ms_per_update": 8.13,
+              "collect_share": None, "collect_only_env_steps_per_s": None, "gpu_util_pct": 100, "compile_s": 31.0, "memory_mb": 654.4}
+    table = bench.markdown([{**common, "algo": "a3c", "batch_size": None},
+                            {**common, "algo": "td3", "batch_size": 4096, "collect_share": 0.47, "collect_only_env_steps_per_s": 2.97e6}])
+    assert "| a3c | 4,096 |  | 2.500 M | 123 | 8.13 |  |  | 100 % | 31.0 | 654.4 |" in table
+    assert "| td3 | 4,096 | 4,096 | 2.500 M | 123 | 8.13 | 2.970 M | 47 % | 100 % | 31.0 | 654.4 |" in table
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
