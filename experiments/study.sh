@@ -21,10 +21,12 @@
 #       levers    a screen: td3 alone and with each detour lever (history 4, curriculum, privileged
 #                 shaping, the planner as a teacher over the first half, the three training levers
 #                 together), static_maze dense, equal env steps and gradient steps
-#       memory    a second screen beside levers' td3 cell (its seeds and pair draws): td3 with the GRU
-#                 core, td3 with the teacher and history 4, irm_td3 with and without history 4;
+#       memory    a second screen beside levers' td3 cell (its seeds and pair draws): td3 with the
+#                 teacher and history 4, irm_td3 with and without history 4, td3 with the GRU core;
 #                 `python -m experiments.analyze screen SWEEP=<OUT>/levers ARMS=... NAME=screen_memory`
 #                 (docs/results/levers_memory.md)
+#       confirm_memory  the memory screen's candidate (irm_td3 with history 4) on the test pairs
+#                 beside the dense sweep's td3, irm_td3 and teacher cells
 #       confirm   the screen's candidate (td3 with the teacher over the first half) on the test pairs
 #                 beside the family's td3 and irm_td3 cells of dense and trap (the same cells:
 #                 what one part saved the other skips); `python -m experiments.analyze confirm`
@@ -43,7 +45,7 @@
 #   (the pair draws chosen by the pilot, for every part after it); each defaults to the choice saved in
 #   OUT/choices.json (python -m experiments.run_study writes it), else to share 0.1, no variant, episode.
 set -eu
-part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|memory|confirm|her|heldout}
+part=${1:?PART pilot|variants|a3c|e1|dense|sparse|trap|reference|levers|memory|confirm_memory|confirm|her|heldout}
 out=${OUT:-docs/data/results/study}
 py=${PYTHON:-python3}
 extra=(); [ -n "${REPORT:-}" ] && extra=(--report); [ -n "${CELLS_ONLY:-}" ] && extra+=(--cells-only)
@@ -86,8 +88,15 @@ case $part in
     sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$l" PAIR_WITH=td3 TRACE=0 ;;
   memory)
     t="privileged.teacher=1;privileged.teacher_steps=120000"
-    m="td3,td3:agent.recurrent=gru,td3:agent.history=4;$t,irm_td3:$bonus,irm_td3:$bonus;agent.history=4"
+    # the GRU arm last: on the CPU its 3-seed program blocks (docs/DETOUR.md, "Known problem")
+    m="td3,td3:agent.history=4;$t,irm_td3:$bonus,irm_td3:$bonus;agent.history=4,td3:agent.recurrent=gru"
     sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$m" PAIR_WITH=td3 TRACE=0 ;;
+  confirm_memory)
+    # the memory screen's candidate, irm_td3 with history 4, beside the dense sweep's td3, irm_td3
+    # and teacher cells (docs/results/levers_memory.md); `python -m experiments.analyze reread
+    # SWEEP=<OUT>/dense PAIR_WITH="irm_td3:$bonus;agent.history=4" ARMS=... NAME=confirm_memory`
+    t="privileged.teacher=1;privileged.teacher_steps=120000"
+    sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="td3,irm_td3:$bonus,td3:$t,irm_td3:$bonus;agent.history=4" PAIR_WITH=td3 ;;
   confirm)
     t="privileged.teacher=1;privileged.teacher_steps"  # the teacher over the first half of each budget, as screened
     sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="td3,irm_td3:$bonus,td3:$t=120000" PAIR_WITH=td3
@@ -101,5 +110,5 @@ case $part in
   reference)
     sweep NAME=reference METHODS=planner,dwa,random REWARDS=dense SEEDS=5 SCENES=static_maze,random_boxes,dynamic_obstacles,procedural_maze,trap_probe \
       EVAL_SCENES=procedural_maze:test ;;
-  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference, levers, memory, confirm, her or heldout" >&2; exit 2 ;;
+  *) echo "PART must be pilot, variants, a3c, e1, dense, sparse, trap, reference, levers, memory, confirm_memory, confirm, her or heldout" >&2; exit 2 ;;
 esac
