@@ -58,6 +58,7 @@ common=(PRESET=cpu EPISODES=1000 eval.validation_episodes=1000 BUDGET_S=${BUDGET
 [ "$part" != pilot ] && common+=(pair_draws=$draws)
 bonus="intrinsic.share=$share${variant:+;$variant}"
 arms="td3,icm_td3:$bonus,irm_td3:$bonus"
+teacher="privileged.teacher=1;privileged.teacher_steps=120000"  # the planner as a teacher over the first half of 240k env steps
 sweep() { "$py" -m experiments.sweep OUT="$out" "${common[@]}" "$@"; }
 case $part in
   pilot)
@@ -83,20 +84,17 @@ case $part in
   trap)
     sweep NAME=trap STEPS=100000 SEEDS=${2:-$seeds} SCENES=trap_probe REWARDS=sparse METHODS="$arms,planner,dwa,random" PAIR_WITH=td3 ;;
   levers)
-    t="privileged.teacher=1;privileged.teacher_steps=120000"
-    l="td3,td3:agent.history=4,td3:curriculum.pool=256,td3:privileged.shaping=1,td3:$t,td3:$t;privileged.shaping=1;curriculum.pool=256"
+    l="td3,td3:agent.history=4,td3:curriculum.pool=256,td3:privileged.shaping=1,td3:$teacher,td3:$teacher;privileged.shaping=1;curriculum.pool=256"
     sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$l" PAIR_WITH=td3 TRACE=0 ;;
   memory)
-    t="privileged.teacher=1;privileged.teacher_steps=120000"
     # the GRU arm last: on the CPU its 3-seed program blocks (docs/DETOUR.md, "Known problem")
-    m="td3,td3:agent.history=4;$t,irm_td3:$bonus,irm_td3:$bonus;agent.history=4,td3:agent.recurrent=gru"
+    m="td3,td3:agent.history=4;$teacher,irm_td3:$bonus,irm_td3:$bonus;agent.history=4,td3:agent.recurrent=gru"
     sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$m" PAIR_WITH=td3 TRACE=0 ;;
   confirm_memory)
     # the memory screen's candidate, irm_td3 with history 4, beside the dense sweep's td3, irm_td3
     # and teacher cells (docs/results/levers_memory.md); `python -m experiments.analyze reread
     # SWEEP=<OUT>/dense PAIR_WITH="irm_td3:$bonus;agent.history=4" ARMS=... NAME=confirm_memory`
-    t="privileged.teacher=1;privileged.teacher_steps=120000"
-    sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="td3,irm_td3:$bonus,td3:$t,irm_td3:$bonus;agent.history=4" PAIR_WITH=td3 ;;
+    sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="td3,irm_td3:$bonus,td3:$teacher,irm_td3:$bonus;agent.history=4" PAIR_WITH=td3 ;;
   confirm)
     t="privileged.teacher=1;privileged.teacher_steps"  # the teacher over the first half of each budget, as screened
     sweep NAME=dense STEPS=240000 SEEDS=${2:-$seeds} REWARDS=dense METHODS="td3,irm_td3:$bonus,td3:$t=120000" PAIR_WITH=td3
@@ -104,7 +102,7 @@ case $part in
   her)
     sweep NAME=sparse STEPS=240000 SEEDS=${2:-$seeds} REWARDS=sparse METHODS="td3,irm_td3:$bonus,td3:agent.n_step=1,td3:agent.n_step=1;agent.hindsight=16" PAIR_WITH=td3 ;;
   heldout)
-    t="privileged.teacher=1;privileged.teacher_steps=120000;privileged.resolution=0.5;privileged.table_mb=2048"
+    t="$teacher;privileged.resolution=0.5;privileged.table_mb=2048"
     sweep NAME=heldout STEPS=240000 SEEDS=${2:-$seeds} SCENES=procedural_maze REWARDS=dense EVAL_SCENES=procedural_maze:test \
       METHODS="td3,irm_td3:$bonus,td3:$t" PAIR_WITH=td3 ;;
   reference)
