@@ -87,7 +87,7 @@ case $part in
     l="td3,td3:agent.history=4,td3:curriculum.pool=256,td3:privileged.shaping=1,td3:$teacher,td3:$teacher;privileged.shaping=1;curriculum.pool=256"
     sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$l" PAIR_WITH=td3 TRACE=0 ;;
   memory)
-    # the GRU arm last: on the CPU its 3-seed program blocks (docs/DETOUR.md, "Known problem")
+    # the GRU arm last: it is the slowest on the CPU
     m="td3,td3:agent.history=4;$teacher,irm_td3:$bonus,irm_td3:$bonus;agent.history=4,td3:agent.recurrent=gru"
     sweep NAME=levers SETS=validation STEPS=240000 SEEDS=${2:-3} REWARDS=dense METHODS="$m" PAIR_WITH=td3 TRACE=0 ;;
   confirm_memory)

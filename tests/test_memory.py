@@ -12,6 +12,7 @@ from jax import numpy as jp
 
 from irm_nav.agents import make_agent
 from irm_nav.agents.memory import History
+from irm_nav.agents.networks import orthogonal
 from irm_nav.agents.recurrent import RecurrentMemory, RecurrentNetworks, fold, starts
 from irm_nav.agents.replay import SequenceBuffer, Step
 from irm_nav.envs import GOAL
@@ -50,6 +51,25 @@ def trained():
         episodes = jax.jit(lambda s: run_episodes(env, agent.policy(s), keys))(state)
         out[arm] = agent, state, np.asarray(episodes["outcome"])
     return out
+
+
+@pytest.mark.parametrize("shape", [(64, 64), (8, 8), (20, 5), (5, 20), (3, 4, 6)])
+def test_the_gru_kernels_initializer_is_flaxs_orthogonal_one(shape):
+    key = jax.random.PRNGKey(3)
+    q = np.asarray(orthogonal(2.0)(key, shape))
+    np.testing.assert_allclose(q, np.asarray(jax.nn.initializers.orthogonal(2.0)(key, shape)), atol=1e-5)
+    flat = q.reshape(-1, shape[-1])
+    gram = flat.T @ flat if flat.shape[0] >= flat.shape[1] else flat @ flat.T
+    np.testing.assert_allclose(gram, 4.0 * np.eye(len(gram)), atol=1e-5)
+
+
+def test_the_recurrent_agents_init_calls_no_lapack_qr():
+    # jaxlib's CPU QR kernel waits on the thread pool it runs on: many vmapped QRs block forever
+    config = probe_config(**ARMS["gru"])
+    agent = make_agent(config, CueCorridor())
+    hlo = jax.jit(jax.vmap(agent.init, in_axes=(0, None))).lower(jax.random.split(jax.random.PRNGKey(0), 3), config.hyper()).as_text()
+    assert "'gru'" in str(jax.tree_util.tree_structure(jax.eval_shape(agent.init, jax.random.PRNGKey(0), config.hyper()).learner))
+    assert "geqrf" not in hlo and "custom_call" not in hlo
 
 
 def test_the_junction_looks_the_same_whatever_the_cue():

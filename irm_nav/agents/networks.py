@@ -6,10 +6,45 @@ All are plain `flax.linen` modules; params live in explicit pytrees owned by the
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import flax.linen as nn
+import jax
 from jax import numpy as jp
+
+
+def orthogonal(scale: float = 1.0):
+    """flax's recurrent-kernel initializer (`jax.nn.initializers.orthogonal`: the Q of a
+    Gaussian matrix's QR, R's diagonal made positive, so Haar-random) computed by Gram-Schmidt
+    in plain jnp ops instead of LAPACK. jaxlib's CPU QR kernel fans its batch out into the
+    intra-op thread pool that runs it and waits; a program with many vmapped QRs (the GRU
+    cores' kernels over seeds) can fill that pool with waiting kernels and block forever
+    (docs/DETOUR.md). Gram-Schmidt's positive norms are R's positive diagonal, so the two
+    agree to rounding on the same key."""
+
+    def init(key, shape, dtype=jp.float32):
+        rows, cols = math.prod(shape[:-1]), shape[-1]
+        a = jax.random.normal(key, (rows, cols) if rows >= cols else (cols, rows), dtype)
+        q = _gram_schmidt(a)
+        return scale * (q if rows >= cols else q.T).reshape(shape)
+
+    return init
+
+
+def _gram_schmidt(a):
+    """The orthonormal columns of a tall full-rank `a` in order (classical Gram-Schmidt with
+    one re-orthogonalisation, which keeps them orthogonal to rounding in float32)."""
+    k = a.shape[1]
+
+    def column(j, q):
+        earlier = q * (jp.arange(k) < j)
+        v = a[:, j]
+        for _ in range(2):
+            v = v - earlier @ (earlier.T @ v)
+        return q.at[:, j].set(v / jp.linalg.norm(v))
+
+    return jax.lax.fori_loop(0, k, column, jp.zeros_like(a))
 
 
 class MLP(nn.Module):
@@ -118,7 +153,7 @@ class RecurrentActor(nn.Module):
     gru_size: int
 
     def setup(self):
-        self.gru = nn.GRUCell(self.gru_size)
+        self.gru = nn.GRUCell(self.gru_size, recurrent_kernel_init=orthogonal())
         self.mlp = MLP((*self.hidden, self.action_size))
 
     def core(self, h, obs, prev_action):
@@ -141,7 +176,7 @@ class RecurrentCritic(nn.Module):
     gru_size: int
 
     def setup(self):
-        self.grus = [nn.GRUCell(self.gru_size, name=f"gru{i}") for i in range(self.heads)]
+        self.grus = [nn.GRUCell(self.gru_size, recurrent_kernel_init=orthogonal(), name=f"gru{i}") for i in range(self.heads)]
         self.mlps = [MLP((*self.hidden, 1), name=f"q{i}") for i in range(self.heads)]
 
     def core(self, h, obs, prev_action):
