@@ -25,8 +25,7 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
     the ids of the cells trained now, skipped (saved before) and left (budget, --report)."""
     from irm_nav.sweep import report
 
-    if not sweep.cells_only:
-        report.load_rliable()  # fail before training, not after it
+    report.check_outputs(sweep)
     programs = plan(sweep)
     t_start = time.perf_counter()
     todo, skipped = store.pending(sweep, programs)
@@ -58,6 +57,5 @@ def run(sweep: SweepConfig, progress: bool = True) -> dict:
         print(f"--report: {len(left)} cells not trained yet: {', '.join(left)}")
     elif left:
         print(f"time budget of {sweep.budget_s:g} s used: {len(left)} cells left; rerun the same command to continue")
-    if not sweep.cells_only:
-        report.write_outputs(sweep, programs, time.perf_counter() - t_start)
+    report.write_outputs(sweep, programs, time.perf_counter() - t_start)
     return {"trained": trained, "skipped": skipped, "left": left}

@@ -46,8 +46,7 @@ def run(sweep: SweepConfig, address: str | None = None) -> dict:
 
     if sweep.budget_s:
         raise ConfigError("BUDGET_S does not apply with --ray: every program is sent at once; leave it out")
-    if not sweep.cells_only:
-        report.load_rliable()
+    report.check_outputs(sweep)
     sweep = replace_checked(sweep, devices=sweep.devices or 1)  # one GPU per task unless DEVICES says more
     programs = plan(sweep)
     t_start = time.perf_counter()
@@ -74,8 +73,7 @@ def run(sweep: SweepConfig, address: str | None = None) -> dict:
         trained += [c.id for c in cells]
     if left:
         print(f"{len(left)} cells left; rerun the same command to train them")
-    if not sweep.cells_only:
-        report.write_outputs(sweep, programs, time.perf_counter() - t_start)
+    report.write_outputs(sweep, programs, time.perf_counter() - t_start)
     return {"trained": trained, "skipped": skipped, "left": left}
 
 

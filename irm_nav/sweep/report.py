@@ -621,8 +621,17 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def check_outputs(sweep: SweepConfig) -> None:
+    """Where the sweep writes outputs (not --cells-only), the one-line ImportError of a
+    missing rliable, raised before training rather than after it."""
+    if not sweep.cells_only:
+        load_rliable()
+
+
 def write_outputs(sweep: SweepConfig, programs: list[list[Cell]], wall_s: float) -> None:
-    """The report files of all the cells saved so far."""
+    """The report files of all the cells saved so far; none with --cells-only."""
+    if sweep.cells_only:
+        return
     cells = [json.loads(store.cell_path(sweep, cell).read_text()) for program in programs for cell in program if store.cell_path(sweep, cell).is_file()]
     if cells:
         written = write(Path(sweep.out) / sweep.name, sweep, cells, wall_s=wall_s)
