@@ -8,7 +8,7 @@
 #             mazes (experiments.evaluate SCENE=procedural_maze:test)
 #   default   the main job, `make train ENV=static_maze` at the gpu preset (irm_td3)
 #   experiments/gpu_targets.sh OUT [STAGES]     STAGES: a subset of "static heldout default" (default all)
-#   LIMIT_S (per stage, default 540), STEPS (default: the preset's), PYTHON (default python3),
+#   LIMIT_S (per stage, its test included, default 540), STEPS (default: the preset's), PYTHON (default python3),
 #   ARGS (more train words, e.g. "num_envs=16 hidden=32,32" for a CPU check of the commands)
 set -u
 out=${1:?OUT}
@@ -29,7 +29,7 @@ for stage in $stages; do
         > "$out/static.log" 2>&1 || echo "# static ended with status $?" ;;
     heldout)
       # shellcheck disable=SC2086
-      timeout "$limit" "$py" -m irm_nav.train PRESET=gpu ENV=procedural_maze ALGO=td3_teacher $maze_table $steps OUT="$out" RUN=heldout CACHE=off \
+      timeout $((limit - 240)) "$py" -m irm_nav.train PRESET=gpu ENV=procedural_maze ALGO=td3_teacher $maze_table $steps OUT="$out" RUN=heldout CACHE=off \
         > "$out/heldout.log" 2>&1 || echo "# heldout training ended with status $?"
       [ -f "$out/heldout/summary.json" ] && { timeout 240 "$py" -m experiments.evaluate RUN="$out/heldout" SCENE=procedural_maze:test \
         OUT="$out/heldout/eval_procedural_maze_test.json" >> "$out/heldout.log" 2>&1 || echo "# heldout test ended with status $?"; } ;;
