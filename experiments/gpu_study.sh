@@ -16,8 +16,7 @@ work=/tmp/gpu_study; rm -rf "$work"; mkdir -p "$work" "$out"  # what earlier cal
 [ -d docs/data/results/study ] && mkdir -p "$work/study" && cp -r docs/data/results/study/. "$work/study/"  # the committed cells
 touch "$work/.committed"; sleep 1  # files newer than this mark are what the calls added
 [ -n "$archive" ] && [ -f "$archive" ] && tar xzf "$archive" -C "$work" --touch
-{ git rev-parse HEAD 2>/dev/null; nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-  python3 --version; python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__)"; } > "$work/machine.txt" 2>&1
+PYTHON=python3 bash experiments/machine.sh > "$work/machine.txt" 2>&1
 if [ -n "${PARTS:-}" ]; then
   end=$(( $(date +%s) + limit ))
   for part in $PARTS; do

@@ -15,27 +15,26 @@ out=${1:?OUT}
 stages=${2:-"static heldout default"}
 py=${PYTHON:-python3}
 limit=${LIMIT_S:-540}
-steps="${STEPS:+STEPS=$STEPS} ${ARGS:-}"
+extra="${STEPS:+STEPS=$STEPS} ${ARGS:-}"  # the words every stage passes to train
 mkdir -p "$out"
-{ git rev-parse HEAD 2>/dev/null; nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-  "$py" --version; "$py" -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__)"; } > "$out/machine.txt" 2>&1
+PYTHON="$py" bash experiments/machine.sh > "$out/machine.txt" 2>&1
 # the map's distance table on procedural_maze as the held-out study's (experiments/study.sh heldout)
 maze_table="privileged.resolution=0.5 privileged.table_mb=2048"
 for stage in $stages; do
   case $stage in
     static)
       # shellcheck disable=SC2086
-      timeout "$limit" "$py" -m irm_nav.train PRESET=gpu ENV=static_maze ALGO=td3_teacher $steps OUT="$out" RUN=static CACHE=off \
+      timeout "$limit" "$py" -m irm_nav.train PRESET=gpu ENV=static_maze ALGO=td3_teacher $extra OUT="$out" RUN=static CACHE=off \
         > "$out/static.log" 2>&1 || echo "# static ended with status $?" ;;
     heldout)
       # shellcheck disable=SC2086
-      timeout $((limit - 240)) "$py" -m irm_nav.train PRESET=gpu ENV=procedural_maze ALGO=td3_teacher $maze_table $steps OUT="$out" RUN=heldout CACHE=off \
+      timeout $((limit - 240)) "$py" -m irm_nav.train PRESET=gpu ENV=procedural_maze ALGO=td3_teacher $maze_table $extra OUT="$out" RUN=heldout CACHE=off \
         > "$out/heldout.log" 2>&1 || echo "# heldout training ended with status $?"
       [ -f "$out/heldout/summary.json" ] && { timeout 240 "$py" -m experiments.evaluate RUN="$out/heldout" SCENE=procedural_maze:test \
         OUT="$out/heldout/eval_procedural_maze_test.json" >> "$out/heldout.log" 2>&1 || echo "# heldout test ended with status $?"; } ;;
     default)
       # shellcheck disable=SC2086
-      timeout "$limit" "$py" -m irm_nav.train PRESET=gpu ENV=static_maze $steps OUT="$out" RUN=default CACHE=off \
+      timeout "$limit" "$py" -m irm_nav.train PRESET=gpu ENV=static_maze $extra OUT="$out" RUN=default CACHE=off \
         > "$out/default.log" 2>&1 || echo "# default ended with status $?" ;;
     *) echo "stage must be static, heldout or default, got $stage" >&2; exit 2 ;;
   esac
