@@ -123,13 +123,33 @@ def get_env():
     return compiled
 
 
+# The tests' own JAX work is jitted: run eagerly, each operation is a program of its own,
+# traced, lowered and compiled (or loaded from the cache) for each new shape, which for
+# mjx.forward's hundreds of operations costs more than one compiled program.
+forward = jax.jit(mjx.forward)  # (Model, Data) -> Data, one program per model shape
+
+
+def row(tree, i: int):
+    """Element `i` of a batched pytree, sliced on the host (numpy: no program per leaf shape)."""
+    return jax.tree.map(lambda x: np.asarray(x)[i], tree)
+
+
+@functools.cache
+def _placer(env: envs.NavEnv):
+    def placed(state, xy, yaw, goal, time):
+        data = state.pipeline_state
+        mocap = data.mocap_pos.at[env._goal_mocap, :2].set(goal)
+        data = data.replace(qpos=env._initial_qpos(xy, yaw), qvel=jp.zeros_like(data.qvel), mocap_pos=mocap, time=time)
+        return state.replace(pipeline_state=mjx.forward(env.mjx_model, data))
+
+    return jax.jit(placed)
+
+
 def place(env: envs.NavEnv, state, x: float, y: float, yaw: float, goal=None, step_count: int = 0):
     """The state with the robot put at (x, y, yaw), the goal moved, and the step counter set."""
-    data = state.pipeline_state
-    qpos = env._initial_qpos(jp.array([x, y], jp.float32), jp.float32(yaw))
-    mocap = data.mocap_pos if goal is None else data.mocap_pos.at[env._goal_mocap, :2].set(jp.asarray(goal, jp.float32))
-    data = data.replace(qpos=qpos, qvel=jp.zeros_like(data.qvel), mocap_pos=mocap, time=jp.float32(step_count * env.config.control_dt))
-    return state.replace(pipeline_state=mjx.forward(env.mjx_model, data))
+    goal = np.asarray(state.pipeline_state.mocap_pos)[env._goal_mocap, :2] if goal is None else goal
+    f32 = lambda v: np.asarray(v, np.float32)
+    return _placer(env)(state, f32([x, y]), f32(yaw), f32(goal), f32(step_count * env.config.control_dt))
 
 
 def to_mujoco(env: envs.NavEnv, data) -> mujoco.MjData:
@@ -144,19 +164,22 @@ def to_mujoco(env: envs.NavEnv, data) -> mujoco.MjData:
 
 # The training tests' runs: the empty arena, 1,600 env steps (two calls of the test preset).
 TINY = {"env_name": "empty", "total_env_steps": 1_600, "env.max_steps": 60}
+# TINY irm_td3, a checkpoint after each call, updates from the second call on (learning_starts
+# is one step past the first); as the command's words, `python -m irm_nav.train TINY_RUN_WORDS`
+TINY_RUN = {**TINY, "checkpoint_every_s": 0.0, "eval.every_calls": 0, "agent.learning_starts": 801}
+TINY_RUN_WORDS = ["PRESET=test", *(f"{field}={value}" for field, value in TINY_RUN.items())]
 
 
 def tiny_run_config(**overrides) -> TrainConfig:
-    """TINY irm_td3, a checkpoint after each call, updates from the second call on
-    (learning_starts is one step past the first)."""
-    return make_config("test", **TINY, checkpoint_every_s=0.0, **{"eval.every_calls": 0, "agent.learning_starts": 801, **overrides})
+    """The config of TINY_RUN with `overrides`."""
+    return make_config("test", **{**TINY_RUN, **overrides})
 
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
     """(run folder, config) of `tiny_run_config()` as `python -m irm_nav.train` leaves it: for
-    the evaluation and render tools, and the uninterrupted run that tests/test_train.py
-    compares a killed and resumed one with."""
+    the evaluation and render tools, the uninterrupted run that tests/test_train.py compares
+    a killed and resumed one with, and the first of its two identical runs."""
     config = tiny_run_config()
     out = tmp_path_factory.mktemp("runs")
     run(config, out=out, progress=False)

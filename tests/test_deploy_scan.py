@@ -12,7 +12,7 @@ from jax import numpy as jp
 
 from irm_nav.deploy import bag, contract as contracts, scan as scans, twist as twists
 from irm_nav.envs import observation, robot, sensors
-from tests.conftest import to_mujoco
+from tests.conftest import row, to_mujoco
 
 GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)
 POSES = 4
@@ -28,7 +28,7 @@ def maze_cases(get_env, **overrides):
     reset_to = jax.jit(env.reset_to)
     cases = []
     for i in range(POSES):
-        data = jax.tree.map(lambda x: x[i], starts)
+        data = row(starts, i)
         start, yaw = env.base_pose(data)
         action = np.array([0.2 - 0.3 * i, 0.7 - 0.4 * i], np.float32)
         state = c.step(reset_to(start, yaw, env.goal_position(data)), jp.asarray(action))

@@ -12,7 +12,7 @@ from irm_nav import envs
 from irm_nav.envs import sensors
 from irm_nav.envs.dynamic_obstacles import LOOP, PARKED, STRAIGHT
 from irm_nav.envs.nav_env import PARKED_XY
-from tests.conftest import to_mujoco
+from tests.conftest import row, to_mujoco
 from tests.test_sampling import numpy_clearance
 
 STEPS, BATCH = 60, 12  # BATCH: the reset batch test_lidar compiles for every scene
@@ -129,11 +129,11 @@ def test_the_lidar_sees_the_obstacles_where_they_moved(scene):
     ranges = jax.vmap(c.lidar, in_axes=(0, None))(final.pipeline_state, jax.random.PRNGKey(0))
     seen = moved = 0
     for e in range(BATCH):
-        data = jax.tree.map(lambda x: x[e], final.pipeline_state)
+        data = row(final.pipeline_state, e)
         oracle, geoms = mj_ray_hits(env, to_mujoco(env, data))
         np.testing.assert_allclose(np.asarray(ranges[e]), oracle, atol=1e-3)
         seen += np.isin(geoms, list(obstacle_geoms)).sum()
-        before = mj_ray_hits(env, to_mujoco(env, jax.tree.map(lambda x: x[e], states.pipeline_state)))[0]
+        before = mj_ray_hits(env, to_mujoco(env, row(states.pipeline_state, e)))[0]
         moved += (np.abs(before - oracle) > 0.05).sum()  # the robot stood still: the obstacles changed the scan
     assert seen > 50 and moved > 50
 

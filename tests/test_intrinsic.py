@@ -122,7 +122,7 @@ def trained_icm(inputs: str):
         step = lambda s, key: (m.update(s, *echo_data(key), HYPER)[0], None)
         return jax.lax.scan(step, state, jax.random.split(jax.random.PRNGKey(2), 400))[0]
 
-    _, metrics = m.update(train(state), *echo_data(jax.random.PRNGKey(3)), HYPER)
+    _, metrics = jax.jit(lambda s: m.update(s, *echo_data(jax.random.PRNGKey(3)), HYPER))(train(state))
     return float(metrics["icm/inverse"]), float(metrics["icm/forward"])
 
 

@@ -8,7 +8,7 @@ from jax import numpy as jp
 
 from irm_nav import envs
 from irm_nav.envs import sensors
-from tests.conftest import to_mujoco
+from tests.conftest import forward, row, to_mujoco
 
 GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)
 
@@ -33,7 +33,7 @@ def test_lidar_matches_mj_ray_in_every_scene(get_env, name):
     ranges = jax.vmap(c.lidar, in_axes=(0, None))(states.pipeline_state, jax.random.PRNGKey(0))
     hits = 0
     for i in range(12):
-        data = jax.tree.map(lambda x: x[i], states.pipeline_state)
+        data = row(states.pipeline_state, i)
         oracle = mj_ray_scan(c.env, to_mujoco(c.env, data), c.env.config.lidar_max_range)
         np.testing.assert_allclose(np.asarray(ranges[i]), oracle, atol=1e-3)
         hits += np.sum(oracle < c.env.config.lidar_max_range)
@@ -49,9 +49,7 @@ def test_lidar_sees_movable_boxes(get_env):
     ahead = np.asarray(origin[:2] + 1.25 * directions[90, :2])
     box0 = c.env.mj_model.body("box0").mocapid[0]
     data = data.replace(mocap_pos=data.mocap_pos.at[box0, :2].set(jp.asarray(ahead)))
-    from mujoco import mjx
-
-    data = mjx.forward(c.env.mjx_model, data)
+    data = forward(c.env.mjx_model, data)
     ranges = np.asarray(c.lidar(data, jax.random.PRNGKey(0)))
     oracle = mj_ray_scan(c.env, to_mujoco(c.env, data), c.env.config.lidar_max_range)
     np.testing.assert_allclose(ranges, oracle, atol=1e-3)
@@ -134,7 +132,7 @@ def test_turtlebot_lidar_matches_mj_ray_in_every_scene(get_env, name):
     ranges = jax.vmap(c.lidar, in_axes=(0, None))(states.pipeline_state, jax.random.PRNGKey(0))
     hits = 0
     for i in range(8):
-        data = jax.tree.map(lambda x: x[i], states.pipeline_state)
+        data = row(states.pipeline_state, i)
         d = to_mujoco(c.env, data)
         site = d.site_xpos[c.env.mj_model.site("lidar").id]
         base = d.xpos[c.env.mj_model.body("base").id]
@@ -170,7 +168,7 @@ def test_a_turned_scanner_matches_mj_ray_at_the_turned_directions(get_env, yaw_d
     ranges = jax.vmap(c.lidar, in_axes=(0, None))(states.pipeline_state, jax.random.PRNGKey(0))
     straight = get_env("static_maze")
     for i in range(4):
-        data = jax.tree.map(lambda x: x[i], states.pipeline_state)
+        data = row(states.pipeline_state, i)
         d = to_mujoco(c.env, data)
         np.testing.assert_allclose(np.asarray(ranges[i]), mj_ray_nominal(c.env, d, yaw_deg), atol=1e-3)
         assert np.abs(np.asarray(ranges[i]) - mj_ray_nominal(c.env, d)).max() > 0.05  # the turn changed what it sees

@@ -19,7 +19,7 @@ from irm_nav.typed_config import ConfigError
 
 def free_pairs(env, n, seed):
     keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    starts, goals = jax.vmap(env.sample_start_goal)(keys)
+    starts, goals = jax.jit(jax.vmap(env.sample_start_goal))(keys)
     return np.asarray(starts), np.asarray(goals)
 
 
@@ -54,7 +54,7 @@ def test_the_shaping_term_is_potential_based_and_telescopes(get_env):
     env, k = c.env, 2.0
     table = GeodesicTable(env, 0.25)
     shaped = Shaped(env, table, k, 1.0)  # undiscounted: the terms of an episode sum to k * (phi(s_T) - phi(s_0))
-    state = env.reset_to(jp.array([-3.0, -3.0]), jp.float32(np.pi / 4), jp.array([2.0, 2.0]))
+    state = jax.jit(env.reset_to)(jp.array([-3.0, -3.0]), jp.float32(np.pi / 4), jp.array([2.0, 2.0]))
     plain_step, step = jax.jit(env.step), jax.jit(shaped.step)
     distance = jax.jit(lambda s: table.distance(s.pipeline_state.qpos[:2], jp.array([2.0, 2.0]), 0))
     d0 = float(distance(state))
@@ -103,7 +103,7 @@ def test_the_teacher_drives_the_maze_to_its_goals(get_env):
     teacher = Teacher(env, 0.25, 1024)
     test_set = protocol.make_test_set(env, 3_000_017, 60)  # validation pairs
     policy = protocol.StatePolicy(lambda states, context, key: jax.vmap(teacher.act)(states.pipeline_state))
-    outcome = np.asarray(protocol.run_episodes(env, policy, jp.asarray(test_set.keys))["outcome"])
+    outcome = np.asarray(jax.jit(lambda keys: protocol.run_episodes(env, policy, keys))(test_set.keys)["outcome"])
     detour = test_set.shortest > 1.3 * np.linalg.norm(test_set.goal - test_set.start, axis=-1)
     assert np.mean(outcome == 1) >= 0.95 and detour.sum() >= 10 and np.mean(outcome[detour] == 1) >= 0.9, (np.mean(outcome == 1), detour.sum())
 

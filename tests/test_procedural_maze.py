@@ -15,6 +15,7 @@ from irm_nav import envs
 from irm_nav.envs import maze
 from irm_nav.envs.nav_env import PARKED_XY
 from irm_nav.evaluation.geodesic import FreeSpaceGrid
+from tests.conftest import row
 
 LO, SIZE = np.array([-5.0, -5.0]), 10.0
 
@@ -128,7 +129,7 @@ def test_collisions_follow_the_episode_layout(get_env):
     spot = np.array(next(iter(walls[a] - walls[b])))
     across = env._initial_qpos(jp.asarray(spot, jp.float32), jp.float32(0.7))
     collides = jax.jit(lambda d: env.in_collision(mjx.kinematics(env.mjx_model, d.replace(qpos=across))))
-    assert [bool(collides(jax.tree.map(lambda x: x[i], states.pipeline_state))) for i in (a, b)] == [True, False]
+    assert [bool(collides(row(states.pipeline_state, i))) for i in (a, b)] == [True, False]
 
 
 def test_shortest_paths_use_the_episode_layout(get_env):

@@ -11,6 +11,7 @@ from irm_nav import envs
 from irm_nav.envs import robot
 from irm_nav.envs import sensors
 from irm_nav.typed_config import ConfigError
+from tests.conftest import row
 
 
 def test_dropout_reads_max_range_at_the_configured_rate(get_env):
@@ -100,7 +101,7 @@ def test_the_physics_uses_the_drawn_friction_and_mass(randomized):
         moved = step(moved, jp.tile(jp.asarray(action), (64, 1)))
     friction, mass = (np.asarray(x) for x in jax.vmap(c.env.drawn_dynamics)(states.pipeline_state))
     for i in (int(np.argmin(friction)), int(np.argmax(friction)), int(np.argmin(mass)), int(np.argmax(mass))):
-        data = jax.tree.map(lambda x: x[i], states.pipeline_state)
+        data = row(states.pipeline_state, i)
         got = np.asarray(moved.pipeline_state.qpos[i, :2])
         drawn = mujoco_oracle(c.env, data, friction[i], mass[i], action, steps)
         nominal = mujoco_oracle(c.env, data, 0.0, 0.0, action, steps)

@@ -1,5 +1,5 @@
 """python -m experiments.sweep --ray: a 2-cell quick sweep on a local Ray instance writes the
-cells of a local run of the same cells, though a worker dies mid-cell; a rerun keeps them."""
+cells of a local run of the same cells, though a worker dies in its task; a rerun keeps them."""
 
 import json
 from pathlib import Path
@@ -35,8 +35,8 @@ def results(cell: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    """A local Ray instance of 2 CPUs whose first worker to finish a program dies before
-    returning it; yields the file in which that worker left its cell ids."""
+    """A local Ray instance of 2 CPUs whose first worker to start a program dies before
+    training it; yields the file in which that worker left its cell ids."""
     died = tmp_path_factory.mktemp("hook") / "died"
     env_vars = {
         "JAX_PLATFORMS": "cpu",
@@ -64,7 +64,7 @@ def test_ray_sweep_writes_the_cells_of_a_local_run_though_a_worker_dies(small_sw
     out, result = ray_out
     assert small_sweep.result["trained"] == IDS
     assert (result["trained"], result["skipped"], result["left"]) == (IDS, [], [])
-    assert cluster.read_text().split() == IDS  # the worker exited before returning the trained cells; Ray ran the task again
+    assert cluster.read_text().split() == IDS  # the worker exited in the task; Ray ran the task again
     cells = read_cells(out)
     for i in IDS:
         assert results(cells[i]) == results(small_sweep.cells[i]), i

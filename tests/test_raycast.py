@@ -10,7 +10,7 @@ from mujoco import mjx
 from irm_nav import envs
 from irm_nav.envs import raycast
 from irm_nav.envs import sensors
-from tests.conftest import to_mujoco
+from tests.conftest import forward, to_mujoco
 
 GEOMGROUP = np.array(sensors.LIDAR_GEOMGROUP, dtype=np.uint8)
 
@@ -77,7 +77,7 @@ def test_zoo_matches_mjx_ray_and_mj_ray(zoo, impl):
         d.qpos[0] = 1.1 * pose
         d.mocap_pos[0] = [-3.0 + 0.7 * pose, 2.0, 0.5 - 0.2 * pose]
         mujoco.mj_forward(model, d)
-        data = mjx.forward(mjx_model, mjx.put_data(model, d))
+        data = forward(mjx_model, mjx.put_data(model, d))
         batched = np.asarray(jax.vmap(casters[impl], in_axes=(None, 0, 0))(data, origins, directions))
         reference = np.asarray(jax.vmap(casters["mjx"], in_axes=(None, 0, 0))(data, origins, directions))
         oracle = np.array([[mj_ray(model, d, o, v, exclude) for v in vs] for o, vs in zip(origins, directions)])
@@ -103,7 +103,7 @@ def test_horizontal_rays_give_the_same_ranges_to_the_bit(zoo, impl):
     d = mujoco.MjData(model)
     d.qpos[0], d.mocap_pos[0] = 0.7, [-2.6, 2.0, 0.4]
     mujoco.mj_forward(model, d)
-    data = mjx.forward(mjx_model, mjx.put_data(model, d))
+    data = forward(mjx_model, mjx.put_data(model, d))
     got = np.asarray(jax.vmap(level, in_axes=(None, 0, 0))(data, origins, directions))
     assert np.array_equal(got, np.asarray(jax.vmap(casters[impl], in_axes=(None, 0, 0))(data, origins, directions)))
     oracle = np.array([[mj_ray(model, d, o, v, exclude) for v in vs] for o, vs in zip(origins, directions)])

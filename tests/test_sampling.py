@@ -62,7 +62,7 @@ def test_reset_never_starts_in_collision(get_env, robot_name):
     for name in envs.names():
         c = get_env(name, **robot_overrides(robot_name))
         states = c.reset_batch(jax.random.split(jax.random.PRNGKey(1), 256))
-        collided = jax.vmap(c.env.in_collision)(states.pipeline_state)
+        collided = jax.jit(jax.vmap(c.env.in_collision))(states.pipeline_state)
         assert not np.asarray(collided).any()
         assert (np.asarray(states.info["distance_to_goal"]) >= c.env.config.goal_dist_min - 1e-4).all()
 

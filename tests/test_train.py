@@ -21,7 +21,7 @@ from irm_nav.training.loop import run
 from irm_nav.training.make import make_train
 from irm_nav.training.metrics import TrainingDiverged, find_nan, summarize_call
 from irm_nav.training.trainer import env_steps_per_call, make_evaluate, make_test_set
-from tests.conftest import TINY, tiny_run_config
+from tests.conftest import TINY, TINY_RUN_WORDS, tiny_run_config
 from tests.point_env import PointGoal
 
 
@@ -235,20 +235,20 @@ def test_resume_after_a_kill_between_checkpoints_logs_each_call_once(tiny_run, t
 
 
 @pytest.mark.slow
-def test_a_second_identical_run_compiles_nothing(tmp_path):
-    # two processes, as two commands would be, sharing one cache folder
-    # a3c: the quickest of the agents to compile; the cache does not depend on the agent
-    command = [sys.executable, "-m", "irm_nav.train", "PRESET=test", "ENV=empty", "ALGO=a3c", "STEPS=800", "env.max_steps=30", "eval.episodes=8",
-               f"CACHE={tmp_path / 'cache'}"]
-    summaries = []
-    for run in ("first", "second"):
-        done = subprocess.run([*command, f"OUT={tmp_path / run}"], capture_output=True, text=True, env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=600)
-        assert done.returncode == 0, done.stderr[-2000:]
-        summaries.append(json.loads((tmp_path / run / "empty-a3c-s0" / "summary.json").read_text())["compile"])
-    first, second = summaries
-    assert first["compiled"] > 10 and first["from_cache"] == 0
-    assert second["programs"] == first["programs"] and second["compiled"] == 0  # every program came from the cache
-    assert any((tmp_path / "cache").iterdir())
+def test_a_second_identical_run_compiles_nothing(tiny_run, tmp_path):
+    # two processes, as two commands would be, sharing one cache folder: the first is the
+    # session's tiny run, which left every program it built in the tests' cache (whether it
+    # compiled them or found them there from an earlier session); the second is the same
+    # run as a command in a process of its own
+    first_dir, _ = tiny_run
+    cache = jax.config.jax_compilation_cache_dir
+    command = [sys.executable, "-m", "irm_nav.train", *TINY_RUN_WORDS, f"CACHE={cache}", f"OUT={tmp_path}", f"RUN={first_dir.name}"]
+    done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    first = json.loads((first_dir / "summary.json").read_text())["compile"]
+    second = json.loads((tmp_path / first_dir.name / "summary.json").read_text())["compile"]
+    assert first["cache"] == second["cache"] == cache and second["programs"] > 10
+    assert second["compiled"] == 0 and second["from_cache"] == second["programs"]  # every program came from the cache
 
 
 @pytest.mark.slow

@@ -28,9 +28,10 @@ from irm_nav.sweep.plan import SweepConfig, plan
 from irm_nav.sweep.program import TestSets, compile_program, run_program, run_reference
 
 MAX_RETRIES = 3
-# Test hook (tests/test_ray_sweep.py): when set to a path, the first worker to finish
-# training a program creates that file, writes its cell ids in it, and exits as a killed
-# worker would, before returning its result; the retry finds the file and goes on.
+# Test hook (tests/test_ray_sweep.py): when set to a path, the first worker to start a
+# program creates that file, writes its cell ids in it, and exits as a killed worker would,
+# before training it (a death at any point of a task is retried alike; dying this early
+# spares the test a second compilation); the retry finds the file and goes on.
 DIE_ONCE = "IRM_NAV_TEST_DIE_ONCE"
 
 
@@ -88,12 +89,10 @@ def task_resources(ray, devices: int) -> dict:
 def _train_program(sweep: SweepConfig, index: int) -> list[dict]:
     """On a worker: the records of program `index` of the sweep's plan."""
     cells = plan(sweep)[index]
-    if cells[0].method in baselines.NAMES:
-        out = [run_reference(sweep, cells[0], TestSets())]
-    else:
-        out = run_program(sweep, cells, compile_program(sweep, cells, TestSets()), f"program {index + 1}", progress=False)
     _die_once_for_tests(cells)
-    return out
+    if cells[0].method in baselines.NAMES:
+        return [run_reference(sweep, cells[0], TestSets())]
+    return run_program(sweep, cells, compile_program(sweep, cells, TestSets()), f"program {index + 1}", progress=False)
 
 
 def _die_once_for_tests(cells) -> None:
