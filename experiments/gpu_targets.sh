@@ -18,13 +18,18 @@ out=${1:?OUT}
 stages=${2:-"static heldout default"}
 py=${PYTHON:-python3}
 limit=${LIMIT_S:-540}
-extra="${STEPS:+STEPS=$STEPS} ${ARGS:-}"  # the words every stage passes to train
+extra="${STEPS:+STEPS=$STEPS} ${ARGS:-}"  # the words every stage passes on, after its own (the last of a field wins)
 mkdir -p "$out"
 PYTHON="$py" bash experiments/machine.sh > "$out/machine.txt" 2>&1
 # the map's distance table on procedural_maze as the held-out study's (experiments/study.sh heldout)
 maze_table="privileged.resolution=0.5 privileged.table_mb=2048"
-# the gpu preset's sizing where the sweep's own GPU sizing differs (irm_nav/sweep/plan.py, GPU_SIZING)
-gpu_sizing="NUM_ENVS=4096 STEPS=${STEPS:-100000000} agent.batch_size=4096 agent.buffer_size=2000000 agent.learning_starts=200000 agent.expl_noise_decay_steps=20000000"
+# the sweep cell at the gpu preset: the preset's value of each field the sweep's own GPU
+# sizing sets (irm_nav/sweep/plan.py, GPU_SIZING), read from the preset
+gpu_sizing=$("$py" -c "import functools
+from irm_nav.sweep.plan import GPU_SIZING
+from irm_nav.training.config import make_config
+c = make_config('gpu', algo='td3_teacher')
+print(' '.join(f'{k}={functools.reduce(getattr, k.split(\".\"), c)}' for k in GPU_SIZING))") || exit 1
 for stage in $stages; do
   case $stage in
     static)
@@ -34,7 +39,7 @@ for stage in $stages; do
     heldout)
       # shellcheck disable=SC2086
       timeout "$limit" "$py" -m experiments.sweep --cells-only NAME=heldout METHODS=td3_teacher PAIR_WITH=td3_teacher SEEDS=1 \
-        SCENES=procedural_maze REWARDS=dense EVAL_SCENES=procedural_maze:test TRACE=0 $maze_table $gpu_sizing ${ARGS:-} OUT="$out" CACHE=off \
+        SCENES=procedural_maze REWARDS=dense EVAL_SCENES=procedural_maze:test TRACE=0 $maze_table $gpu_sizing $extra OUT="$out" CACHE=off \
         > "$out/heldout.log" 2>&1 || echo "# heldout ended with status $?" ;;
     default)
       # shellcheck disable=SC2086
