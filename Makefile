@@ -14,16 +14,19 @@ RUN_ARGS := $(if $(RUN),RUN=$(RUN)) $(if $(ALGO),ALGO=$(ALGO)) $(ARGS)
 
 install: $(VENV)/.installed
 
+# uv installs what pip would (the same resolution of pyproject.toml's bounds) in a fraction of
+# its time: it fetches, unpacks and byte-compiles in parallel; pip stays in the venv for users
+UV_INSTALL := $(PY) -m uv pip install -q --python $(PY) --compile-bytecode
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m pip install -q uv
+	$(UV_INSTALL) -e '.[test]'
 	touch $@
 
 # the tests also run a sweep on a local Ray instance (the `distributed` extra) and export and
 # replay a policy (the `deploy` extra)
 $(VENV)/.installed-distributed: $(VENV)/.installed
-	$(PY) -m pip install -q -e '.[test,distributed,deploy]'
+	$(UV_INSTALL) -e '.[test,distributed,deploy]'
 	touch $@
 
 # two workers (pytest-xdist): XLA compiles a program on one core, so one pytest process
@@ -35,7 +38,7 @@ TEST_CACHE ?= $(HOME)/.cache/irm_nav/jax-tests
 test: install $(VENV)/.installed-distributed
 	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=25 tests
 
-# the unit and oracle tests, no training run, sweep or subprocess (tests marked slow): the loop while editing
+# the unit and oracle tests: no training run, sweep, subprocess or whole test episodes (the tests marked slow); the loop while editing
 test-fast: install $(VENV)/.installed-distributed
 	JAX_PLATFORMS=cpu JAX_COMPILATION_CACHE_DIR=$(TEST_CACHE) $(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=25 -m "not slow" tests
 

@@ -36,16 +36,19 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ
 
 # `make test` runs the suite in two pytest-xdist workers (XLA compiles on one core; CI has
 # two) with --dist loadgroup, each group in one worker: a module's tests, so that its module
-# fixtures are built once; every test of a shared run below, whatever its module; and each
-# test function of tests/test_train.py on its own (they share no fixture), which evens out
-# the workers. The workers take the groups in collection order (--no-loadscope-reorder), so
+# fixtures are built once; every test of a shared run below, whatever its module; the modules
+# that sweep the scenes (SCENE_MODULES); and each test function of tests/test_train.py on its
+# own (they share no fixture), which evens out the workers. The workers take the groups in collection order (--no-loadscope-reorder), so
 # the collection puts the long groups first (the shared runs, then the groups holding a
 # slow test) and the many short ones after, where they fill whichever worker frees first.
 SHARED_RUNS = ("small_sweep", "tiny_run")
+# The modules that test every scene with each robot: one group, so that one worker builds each
+# scene's env and its reset program once for all of them (`compiled`, RESET_BATCH).
+SCENE_MODULES = ("tests.test_lidar", "tests.test_raycast", "tests.test_robots", "tests.test_sampling")
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "slow: a training run, a sweep or a subprocess; `make test-fast` leaves these out")
+    config.addinivalue_line("markers", "slow: a training run, a sweep, a subprocess or a policy played through whole test episodes; `make test-fast` leaves these out")
     if os.environ.get("IRM_NAV_TEST_PHASES"):
         config.pluginmanager.register(JaxPhases(Path(os.environ["IRM_NAV_TEST_PHASES"])), "irm_nav_jax_phases")
 
@@ -91,7 +94,8 @@ def pytest_collection_modifyitems(items):
     for item in items:
         shared = [name for name in SHARED_RUNS if name in item.fixturenames]
         module = item.module.__name__
-        group = shared[0] if shared else f"{module}::{item.originalname}" if module == "tests.test_train" else module
+        group = (shared[0] if shared else f"{module}::{item.originalname}" if module == "tests.test_train"
+                 else "scenes" if module in SCENE_MODULES else module)
         item.add_marker(pytest.mark.xdist_group(group))
         if shared:  # a test of a shared training run or sweep is slow whatever its module
             item.add_marker(pytest.mark.slow)
@@ -111,10 +115,29 @@ class Compiled(NamedTuple):
     lidar: callable  # (Data, key) -> per-beam ranges
 
 
+# Every batched reset of an env runs RESET_BATCH environments at a time, whatever the number
+# of keys: one reset program per env and worker, shared by all the tests that draw from it
+# (tracing and lowering a reset costs seconds; running it, milliseconds).
+RESET_BATCH = 16
+
+
+def _in_chunks(reset: callable) -> callable:
+    """keys (N, 2) -> the states of `reset` (a jitted vmapped reset), RESET_BATCH keys a call."""
+
+    def reset_batch(keys):
+        keys = np.asarray(keys)
+        n = len(keys)
+        padded = np.concatenate([keys, np.repeat(keys[-1:], -n % RESET_BATCH, axis=0)])
+        parts = [reset(chunk) for chunk in padded.reshape(-1, RESET_BATCH, *keys.shape[1:])]
+        return jax.tree.map(lambda *leaves: jp.asarray(np.concatenate([np.asarray(x) for x in leaves])[:n]), *parts)
+
+    return reset_batch
+
+
 @functools.cache
 def compiled(name: str = "static_maze", **overrides) -> Compiled:
     env = envs.make(name, **overrides)
-    return Compiled(env, jax.jit(env.reset), jax.jit(env.step), jax.jit(jax.vmap(env.reset)), jax.jit(env.lidar_ranges))
+    return Compiled(env, jax.jit(env.reset), jax.jit(env.step), _in_chunks(jax.jit(jax.vmap(env.reset))), jax.jit(env.lidar_ranges))
 
 
 @pytest.fixture(scope="session")

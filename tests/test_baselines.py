@@ -32,6 +32,7 @@ def play(env, test_set, policy, context=None, key=0):
     return jax.device_get(jax.jit(lambda c: run_episodes(env, policy, test_set.keys, context=c, policy_key=jax.random.PRNGKey(key)))(context))
 
 
+@pytest.mark.slow  # whole test episodes
 def test_the_planner_gets_round_a_u_trap_where_driving_at_the_goal_fails(trap):
     env, test_set, plan, _ = trap
     planned = plan(0)
@@ -52,6 +53,7 @@ def test_the_planner_gets_round_a_u_trap_where_driving_at_the_goal_fails(trap):
     assert not (direct["outcome"] == GOAL).any()  # into the trap's base: collisions or timeouts
 
 
+@pytest.mark.slow  # whole test episodes
 def test_both_planners_are_deterministic(trap):
     _, _, plan, react = trap
     for run in (plan, react):  # the policy key changes nothing
@@ -102,6 +104,7 @@ def test_dwa_never_picks_a_command_whose_arc_hits_what_the_lidar_sees(robot_name
     assert picked_moving >= 20 and filtered >= 15  # it moves, and some commands in its window would have hit
 
 
+@pytest.mark.slow  # whole test episodes
 def test_the_random_rows_test_is_the_rollout_of_its_actions(get_env):
     env = envs.make("empty", normalize_obs=True, max_steps=40)
     keys = jax.random.split(jax.random.PRNGKey(5), 16)

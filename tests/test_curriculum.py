@@ -81,7 +81,7 @@ def test_draws_follow_learnability_and_the_uniform_share(setup):
     assert not np.asarray(pool.propose(empty, jax.random.PRNGKey(4))[0].use).any()  # nothing to replay: all fresh
 
 
-def test_an_ending_episode_takes_the_proposed_pair(setup):
+def test_an_ending_episode_takes_the_proposed_pair(setup, get_env):
     env, states = setup
     step = jax.jit(jax.vmap(AutoReset(env).step))
     auto = jax.jit(jax.vmap(AutoReset(env).reset))(jax.random.split(jax.random.PRNGKey(1), N))
@@ -90,14 +90,15 @@ def test_an_ending_episode_takes_the_proposed_pair(setup):
     goal = jp.array([[-1.0, -1.0], [2.0, -0.5], [0.0, 3.0], [-2.5, -2.5]])
     use = jp.array([True, False, True, False])
     after = step(auto, jp.zeros((N, 2)), Pair(start, goal, jp.zeros(N, jp.int32), use))
-    plain = step(auto, jp.zeros((N, 2)))
     assert np.all(np.asarray(after.done) == 1)  # every episode timed out
     pos = np.asarray(after.pipeline_state.qpos[:, :2])
     got_goal = np.asarray(jax.vmap(env.goal_position)(after.pipeline_state))
     np.testing.assert_allclose(pos[[0, 2]], np.asarray(start)[[0, 2]], atol=1e-6)
     np.testing.assert_allclose(got_goal[[0, 2]], np.asarray(goal)[[0, 2]], atol=1e-6)
-    # use False: the episode's own draw, the same as without a pair
-    np.testing.assert_allclose(pos[[1, 3]], np.asarray(plain.pipeline_state.qpos[[1, 3], :2]))
+    # use False: the episode's own draw, the env's reset at the key of its second episode
+    # (fold_in(pairs_key, 1), the wrapper's draws="episode")
+    own = get_env("empty").reset_batch(jax.vmap(jax.random.fold_in, (0, None))(auto.info["pairs_key"], 1))
+    np.testing.assert_allclose(pos[[1, 3]], np.asarray(own.pipeline_state.qpos[[1, 3], :2]))
 
 
 def test_bad_curriculum_settings_stop_with_one_line():

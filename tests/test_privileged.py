@@ -95,6 +95,7 @@ def test_shaping_without_a_map_stops_with_one_line(get_env):
         make_config("test", algo="td3", **{"privileged.shaping": -1})
 
 
+@pytest.mark.slow  # whole test episodes
 def test_the_teacher_drives_the_maze_to_its_goals(get_env):
     from irm_nav.agents.privileged import Teacher
     from irm_nav.evaluation import protocol

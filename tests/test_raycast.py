@@ -191,7 +191,7 @@ def test_misses_and_rays_from_inside(maze):
 @pytest.mark.parametrize("name", envs.names())
 def test_env_lidar_impls_agree_in_every_scene(get_env, name):
     batched, reference = get_env(name), get_env(name, lidar_impl="mjx")
-    states = batched.reset_batch(jax.random.split(jax.random.PRNGKey(5), 12))  # test_lidar's batch: compiled once
+    states = batched.reset_batch(jax.random.split(jax.random.PRNGKey(5), 12))  # test_lidar's batch: the same scan program
     scan = lambda c: np.asarray(jax.vmap(c.lidar, in_axes=(0, None))(states.pipeline_state, jax.random.PRNGKey(0)))
     # rtol: mjx.ray's float32 capsule test drifts by up to 1.3e-4 m at 8 m (dynamic_obstacles'
     # capsules; the batched caster is within 5e-6 m of mj_ray's float64 there)
