@@ -159,8 +159,9 @@ def test_intrinsic_reward_is_larger_for_novel_states(intrinsic):
     state, _ = trained_on(module, state, seen)
     novel = batch(jax.random.PRNGKey(2), n=64)
     novel = novel._replace(obs=novel.obs + 2.0, next_obs=novel.next_obs + 2.0)  # a region never trained on
-    icm_seen, rem_seen = module.raw_rewards(state, seen.obs, seen.action, seen.next_obs)
-    icm_new, rem_new = module.raw_rewards(state, novel.obs, novel.action, novel.next_obs)
+    raw_rewards = jax.jit(module.raw_rewards)
+    icm_seen, rem_seen = raw_rewards(state, seen.obs, seen.action, seen.next_obs)
+    icm_new, rem_new = raw_rewards(state, novel.obs, novel.action, novel.next_obs)
     assert float(jp.mean(icm_new)) > 3 * float(jp.mean(icm_seen))
     assert float(jp.mean(rem_new)) > 3 * float(jp.mean(rem_seen))
 
@@ -169,13 +170,14 @@ def test_intrinsic_return_stops_at_episode_end(intrinsic):
     module, state = intrinsic
     b = batch(jax.random.PRNGKey(3), n=8)
     done = jp.array([0, 1, 0, 0, 1, 0, 0, 0], jp.float32)
-    reward, new, _ = module.collect(state, b.obs, b.action, b.next_obs, done, b.reward, INTRINSIC_HYPER, jp.bool_(True))
+    collect = jax.jit(module.collect)
+    reward, new, _ = collect(state, b.obs, b.action, b.next_obs, done, b.reward, INTRINSIC_HYPER, jp.bool_(True))
     assert float(jp.min(reward)) >= 0.0
     # the running intrinsic return restarts where an episode ended and keeps going elsewhere
     assert np.all(np.asarray(new.icm_return)[[1, 4]] == 0) and np.all(np.asarray(new.rem_return)[[1, 4]] == 0)
     assert np.all(np.asarray(new.icm_return)[[0, 2, 3]] > 0)
     # a second step: ended environments accumulate only the new episode's reward
-    reward2, newer, _ = module.collect(new, b.obs, b.action, b.next_obs, jp.zeros(8), b.reward, INTRINSIC_HYPER, jp.bool_(True))
+    reward2, newer, _ = collect(new, b.obs, b.action, b.next_obs, jp.zeros(8), b.reward, INTRINSIC_HYPER, jp.bool_(True))
     icm2, _ = module.raw_rewards(new, b.obs, b.action, b.next_obs)
     np.testing.assert_allclose(np.asarray(newer.icm_return)[[1, 4]], np.asarray(icm2)[[1, 4]], rtol=1e-6)
 

@@ -53,9 +53,9 @@ def test_bonus_is_r_hat_in_units_of_the_external_returns_std(unit):
     m = module(unit=unit)
     state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
     obs, action, next_obs, done, reward = rollout(1, 12)
-    collect = jax.jit(m.collect)
+    collect, raw_rewards = jax.jit(m.collect), jax.jit(m.raw_rewards)
     for t in range(12):
-        icm, rem = m.raw_rewards(state, obs[t], action[t], next_obs[t])
+        icm, rem = raw_rewards(state, obs[t], action[t], next_obs[t])
         bonus, state, metrics = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
     # the statistics of everything seen: the variance of every step's discounted external return
     returns = discounted(np.asarray(reward), np.asarray(done), GAMMA)
@@ -71,10 +71,10 @@ def test_module_returns_restart_at_episode_ends_only_when_episodic(episodic):
     m = module(episodic=episodic)
     state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
     obs, action, next_obs, done, reward = rollout(2, 6)
-    raw = []
+    raw, collect, raw_rewards = [], jax.jit(m.collect), jax.jit(m.raw_rewards)
     for t in range(6):  # the modules do not learn here, so the raw rewards are those of a fixed module ...
-        raw.append(np.asarray(m.raw_rewards(state, obs[t], action[t], next_obs[t])[1]))
-        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
+        raw.append(np.asarray(raw_rewards(state, obs[t], action[t], next_obs[t])[1]))
+        _, state, _ = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
     # ... but obs_rms moves, so compare each step's return with the raw rewards it was fed
     expected = discounted(np.stack(raw), np.asarray(done), GAMMA, episodic)[-1] * (1 - np.asarray(done[-1]) if episodic else 1)
     np.testing.assert_allclose(np.asarray(state.rem_return), expected, rtol=1e-5, atol=1e-6)
@@ -87,13 +87,14 @@ def test_statistics_start_with_learning_and_hold_their_window():
     m = module(norm_window=64)
     state = m.init(jax.random.PRNGKey(0), ENVS, HYPER)
     obs, action, next_obs, done, reward = rollout(3, 40)
+    collect = jax.jit(m.collect)
     for t in range(5):  # before learning starts: the returns accumulate, their statistics stay at their prior
-        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, jp.bool_(False))
+        _, state, _ = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, jp.bool_(False))
     for rms in (state.icm_return_rms, state.rem_return_rms, state.ext_return_rms, state.bonus_abs_rms, state.ext_abs_rms):
         assert float(rms.count) == pytest.approx(1e-4) and float(rms.var) == 1.0
     assert float(jp.abs(state.ext_return).sum()) > 0
     for t in range(5, 40):
-        _, state, _ = m.collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
+        _, state, _ = collect(state, obs[t], action[t], next_obs[t], done[t], reward[t], HYPER, ON)
     assert float(state.ext_abs_rms.count) == pytest.approx(64 + ENVS)  # at most the window, plus the last batch
     # |r_ext|'s mean: a window of 64 samples forgets the start (the last batches weigh most)
     recent = np.abs(np.asarray(reward[-8:])).mean()
