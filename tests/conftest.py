@@ -38,9 +38,10 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ
 # two) with --dist loadgroup, each group in one worker: a module's tests, so that its module
 # fixtures are built once; every test of a shared run below, whatever its module; the modules
 # that sweep the scenes (SCENE_MODULES); and each test function of tests/test_train.py on its
-# own (they share no fixture), which evens out the workers. The workers take the groups in collection order (--no-loadscope-reorder), so
-# the collection puts the long groups first (the shared runs, then the groups holding a
-# slow test) and the many short ones after, where they fill whichever worker frees first.
+# own (they share no fixture), which evens out the workers. The workers take the groups in
+# collection order (--no-loadscope-reorder), so the collection puts the long groups first
+# (the shared runs, then the groups holding a slow test) and the many short ones after,
+# where they fill whichever worker frees first.
 SHARED_RUNS = ("small_sweep", "tiny_run")
 # The modules that test every scene with each robot: one group, so that one worker builds each
 # scene's env and its reset program once for all of them (`compiled`, RESET_BATCH).
